@@ -1,0 +1,101 @@
+"""The calling convention every control law follows.
+
+A law is a numba-jitted function ::
+
+    step(params: float64[:], state: float64[:], inp: float64[:], out: float64[:]) -> None
+
+over explicit, preallocated arrays; no Python objects in the hot path.
+
+``inp`` (filled by the controller before each call, layout below) carries time, the measured
+state and the desired trajectory; ``out[0]`` is the commanded torque in N·m and ``out[1:]`` the
+law's internal signals, named by ``LawSpec.signals`` and logged on ``/ctrl/state``. ``state``
+persists between calls; the part named by ``LawSpec.persistent`` (learned weights, adapted
+estimates) also persists across repetitions of the movement, the rest is reset from
+``LawSpec.init_state``.
+
+Sign convention: tracking error ``e = theta_d - theta`` (rad) in PID and FEL; the sliding
+family uses the thesis's ``theta~ = theta - theta_d`` inside ``s``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rtctl.errors import ConfigError
+from rtctl.params import build_params, require
+
+__all__ = ["LawSpec", "get_law", "available_laws", "build_params", "require"]
+
+# ---- input layout
+IN_T = 0  # s, time since the start of the move
+IN_DT = 1  # s, control step
+IN_THETA = 2  # rad, measured angle
+IN_OMEGA = 3  # rad/s, velocity estimate
+IN_THETA_D = 4  # rad, desired angle
+IN_OMEGA_D = 5  # rad/s, desired speed
+IN_ALPHA_D = 6  # rad/s², desired acceleration
+IN_LEARN = 7  # 1.0 while learning/adaptation is enabled, 0.0 frozen
+N_INPUTS = 8
+INPUT_NAMES = ("t", "dt", "theta", "omega", "theta_d", "omega_d", "alpha_d", "learn")
+
+
+@dataclass(frozen=True)
+class LawSpec:
+    """Everything the loop, batch simulator, logger and tools need to know about one law."""
+
+    name: str
+    params_type: type  # frozen dataclass of the law's parameters, thesis preset as defaults
+    step: Callable[..., None]  # the jitted step function
+    pack: Callable[[Any], np.ndarray]  # params dataclass -> float64 parameter array
+    init_state: Callable[[Any], np.ndarray]  # params dataclass -> fresh float64 state array
+    signals: tuple[str, ...]  # names of out[1:]
+    default_step_s: float  # the thesis's control step for this law, s
+    # params -> the slice of state kept across repetitions of the move (None: nothing kept)
+    persistent: Callable[[Any], slice] | None = None
+    repetition_params: Callable[[Any, int], Any] | None = None  # params for repetition k (0-based)
+
+    @property
+    def n_out(self) -> int:
+        return 1 + len(self.signals)
+
+    def make_params(self, overrides: dict[str, Any] | None = None) -> Any:
+        """The thesis preset with ``overrides`` applied and validated."""
+        return build_params(self.params_type, overrides or {}, f"law.{self.name}")
+
+
+_MODULES = {
+    "pid": "rtctl.laws.pid",
+    "sliding": "rtctl.laws.sliding",
+    "adaptive-sliding": "rtctl.laws.adaptive_sliding",
+    "fel": "rtctl.laws.fel",
+    "gaussian": "rtctl.laws.gaussian",
+}
+LAW_NAMES = tuple(_MODULES)
+
+
+def get_law(name: str) -> LawSpec:
+    """The LawSpec registered under ``name`` (imported lazily)."""
+    if name not in _MODULES:
+        raise ConfigError("controller", name, f"one of {', '.join(LAW_NAMES)}")
+    try:
+        module = importlib.import_module(_MODULES[name])
+    except ModuleNotFoundError as err:
+        raise ConfigError("controller", name, "a law that is implemented in this build") from err
+    return module.SPEC
+
+
+def available_laws() -> tuple[str, ...]:
+    """Names of the laws whose modules import in this build."""
+    out = []
+    for name, mod in _MODULES.items():
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError:
+            continue
+        out.append(name)
+    return tuple(out)
