@@ -142,3 +142,21 @@ def control_tick(
     dac_p = cp[C_DAC : C_DAC + N_DAC_PARAMS]
     code, flag = dac_encode(dac_p, out[0])
     return code, flag, dac_decode(dac_p, code)
+
+
+def bind_tick(law_step, lp: np.ndarray, ls: np.ndarray, cp: np.ndarray, cs: np.ndarray,
+              rec_width: int, ctrl_off: int, n_out: int):
+    """Compile ``control_tick`` for ``law_step`` and return its compiled entry point.
+
+    Calling a jitted function with a dispatcher argument from Python re-resolves the
+    dispatcher's type on every call (~5 µs); the compiled overload's entry point skips that
+    (~0.5-0.9 µs). The warm-up call runs on scratch copies, so no state changes. Call the
+    result with the same arguments as control_tick, law_step first.
+    """
+    rec = np.zeros(rec_width)
+    control_tick(law_step, lp.copy(), ls.copy(), cp.copy(), cs.copy(), 2048, 2048, 0.0, 1.0,
+                 rec, ctrl_off, n_out)
+    for sig in control_tick.signatures:
+        if getattr(sig[0], "dispatcher", None) is law_step:
+            return control_tick.overloads[sig].entry_point
+    return control_tick  # pragma: no cover - numba always records the signature

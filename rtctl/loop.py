@@ -1,0 +1,380 @@
+"""The fixed-period control loop.
+
+One tick, at absolute deadline ``t_k = k * period`` (schedule time of the clock)::
+
+    wake   = clock.sleep_until(t_k)                 lateness = wake - t_k
+    read   = hal.read(sample, k)                    raw resolver codes
+    compute= control_tick(...)                      decode, trajectory, law, DAC code (compiled)
+    write  = hal.write(code, k)
+    log    = sink.push(record)                      shared-memory ring hand-off, never file I/O
+
+Each stage's execution time is measured with ``perf_counter_ns``. A tick *overruns* when its
+work ends later than ``t_k + overrun_fraction * period`` in schedule time. Overrun policies:
+
+- ``skip``: the periods whose deadlines already passed are skipped and counted (``missed``);
+  the schedule stays on the grid (ros2_control's behaviour). The simulated plant keeps moving
+  under the held torque through the skipped periods.
+- ``catch-up``: every tick runs; late ticks run back to back until the schedule is met again
+  (LinuxCNC's behaviour).
+- ``fault``: like ``skip``, plus a leaky bucket (+1 per overrunning tick, -1 per good tick, never
+  below 0, after OROCOS RTT); when it reaches ``fault_threshold`` the run stops with zero torque.
+
+Overruns are reported without flooding: at most one OVERRUN event per ``warn_interval_s`` of
+schedule time carrying the counts since the last one, plus distributions, a histogram and the
+worst ticks in the summary.
+
+Safety: a non-finite law output (the controller then already encoded the zero-torque code), a
+non-finite plant state, a HAL FAULT status, too many consecutive failed reads, or SIGINT/SIGTERM
+stop the run; in every case the loop writes zero torque, then ``disable()`` does again.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from hal.base import N_SAMPLE, SMP_CLIPPED, SMP_COS, SMP_SEQ, SMP_SIN, SMP_T_NS, Hal, Status
+from rtctl.config import LoopConfig
+from rtctl.controller import FLAG_NONFINITE, FLAG_SATURATED, control_tick
+from rtctl.events import Ev, FaultCode, PolicyAction, StopReason
+from rtctl.laws.base import N_INPUTS
+from rtctl.record import (
+    KIND_EVENT,
+    KIND_TICK,
+    TOPIC_COMMAND,
+    TOPIC_CTRL,
+    TOPIC_PLANT,
+    TOPIC_SAMPLE,
+    TOPIC_TIMING,
+    W_KIND,
+    W_TICK,
+    W_TNS,
+    RecordLayout,
+)
+
+MAX_BAD_READS = 20  # consecutive ticks without a valid sample before the run faults
+
+
+class RecordSink(Protocol):
+    """Where the loop hands its records (the shared-memory ring, or memory in tests)."""
+
+    def push(self, rec: np.ndarray) -> bool:
+        """Take a copy of ``rec``; False if it had to be dropped."""
+        ...
+
+
+class MemorySink:
+    """Keeps every record in memory (tests, lockstep comparisons)."""
+
+    def __init__(self, width: int, capacity: int = 1024) -> None:
+        self.records = np.zeros((capacity, width))
+        self.count = 0
+
+    def push(self, rec: np.ndarray) -> bool:
+        if self.count == self.records.shape[0]:
+            self.records = np.concatenate([self.records, np.zeros_like(self.records)])
+        self.records[self.count] = rec
+        self.count += 1
+        return True
+
+    def ticks(self) -> np.ndarray:
+        """Tick records only, in order."""
+        r = self.records[: self.count]
+        return r[r[:, W_KIND] == KIND_TICK]
+
+    def events(self) -> np.ndarray:
+        r = self.records[: self.count]
+        return r[r[:, W_KIND] == KIND_EVENT]
+
+
+class NullSink:
+    """Discards records (logging disabled)."""
+
+    def push(self, rec: np.ndarray) -> bool:
+        return True
+
+
+@dataclass
+class LoopStats:
+    """Per-tick measurements of a run, preallocated for ``capacity`` ticks."""
+
+    capacity: int
+    n: int = 0
+    tick: np.ndarray = field(init=False)
+    lateness: np.ndarray = field(init=False)
+    read: np.ndarray = field(init=False)
+    compute: np.ndarray = field(init=False)
+    write: np.ndarray = field(init=False)
+    log: np.ndarray = field(init=False)
+    work: np.ndarray = field(init=False)
+    error: np.ndarray = field(init=False)  # rad, theta_d - theta (true if known, else measured)
+    torque: np.ndarray = field(init=False)  # N·m commanded
+
+    def __post_init__(self) -> None:
+        c = self.capacity
+        for name in ("tick", "lateness", "read", "compute", "write", "log", "work"):
+            setattr(self, name, np.zeros(c, np.int64))
+        self.error = np.zeros(c)
+        self.torque = np.zeros(c)
+
+
+@dataclass
+class LoopCounters:
+    overruns: int = 0
+    missed: int = 0
+    saturated: int = 0
+    clipped: int = 0
+    dropped: int = 0
+    bad_reads: int = 0
+    bad_writes: int = 0
+    bucket: int = 0
+    bucket_max: int = 0
+
+
+class FixedPeriodLoop:
+    """Runs ticks of one law against one HAL on one clock, handing records to a sink."""
+
+    def __init__(
+        self,
+        hal: Hal,
+        clock,
+        loop_cfg: LoopConfig,
+        layout: RecordLayout,
+        sink: RecordSink,
+        law_step,
+        lp: np.ndarray,
+        ls: np.ndarray,
+        cp: np.ndarray,
+        cs: np.ndarray,
+        period_ns: int,
+        capacity: int,
+        tick_fn=control_tick,
+    ) -> None:
+        self.hal = hal
+        self.clock = clock
+        self.cfg = loop_cfg
+        self.layout = layout
+        self.sink = sink
+        self.law_step = law_step
+        self.tick_fn = tick_fn  # control_tick or its bound entry point (controller.bind_tick)
+        self.lp, self.ls, self.cp, self.cs = lp, ls, cp, cs
+        self.period_ns = period_ns
+        self.stats = LoopStats(capacity)
+        self.counters = LoopCounters()
+        self.stop_requested = False
+        self.stop_reason = StopReason.COMPLETED
+        self.fault = FaultCode.NONE
+        self.rec = np.zeros(layout.width)
+        self.evrec = np.zeros(layout.width)
+        self.sample = np.zeros(N_SAMPLE, np.int64)
+        self._so = layout.topic(TOPIC_SAMPLE).offset
+        self._co = layout.topic(TOPIC_COMMAND).offset
+        self._po = layout.topic(TOPIC_PLANT).offset if layout.has_truth else -1
+        self._to = layout.topic(TOPIC_TIMING).offset
+        self._last_log_ns = 0
+        self._warn_next_ns = 0
+        self._pending = {"overruns": 0, "missed": 0, "worst": 0, "sat": 0, "clip": 0, "drop": 0}
+        self.last_code = hal.zero_code
+
+    # ------------------------------------------------------------------ events
+    def event(self, tick: int, code: Ev, a0: float = 0, a1: float = 0, a2: float = 0,
+              a3: float = 0) -> None:
+        """Hand an event record to the sink (rare; not per tick)."""
+        e = self.evrec
+        e[:] = 0.0
+        e[W_KIND] = KIND_EVENT
+        e[W_TICK] = tick
+        e[W_TNS] = tick * self.period_ns
+        e[3], e[4], e[5], e[6], e[7] = float(code), a0, a1, a2, a3
+        if not self.sink.push(e):
+            self.counters.dropped += 1
+
+    def _flush_reports(self, tick: int) -> None:
+        p = self._pending
+        if p["overruns"]:
+            self.event(tick, Ev.OVERRUN, p["overruns"], p["missed"], p["worst"])
+        if p["sat"]:
+            self.event(tick, Ev.DAC_SATURATION, p["sat"])
+        if p["clip"]:
+            self.event(tick, Ev.ADC_CLIP, p["clip"])
+        if p["drop"]:
+            self.event(tick, Ev.LOG_DROP, p["drop"], self.counters.dropped)
+        for k in p:
+            p[k] = 0
+
+    def _stop(self, tick: int, reason: StopReason, fault: FaultCode, detail: float = 0) -> None:
+        self.stop_reason = reason
+        self.fault = fault
+        self.hal.write(self.hal.zero_code, tick)
+        self.last_code = self.hal.zero_code
+        if fault != FaultCode.NONE:
+            self.event(tick, Ev.FAULT, float(fault), detail)
+
+    # ------------------------------------------------------------------ ticks
+    def run_ticks(self, k_start: int, n: int, move_t0_ns: int, learn: float = 1.0) -> bool:
+        """Run the ticks k_start .. k_start+n-1 of the schedule; False if the run must stop.
+
+        ``move_t0_ns`` is the sample time at which the move starts (t = 0 for the law and the
+        trajectory); -1 latches it from the first valid sample.
+        """
+        hal = self.hal
+        clock = self.clock
+        sink = self.sink
+        stats = self.stats
+        ctr = self.counters
+        cfg = self.cfg
+        sample = self.sample
+        rec = self.rec
+        tick_fn = self.tick_fn
+        step, lp, ls, cp, cs = self.law_step, self.lp, self.ls, self.cp, self.cs
+        layout = self.layout
+        ctrl_off = layout.ctrl_offset
+        n_out = layout.topic(TOPIC_CTRL).width - N_INPUTS
+        so, co, po, to = self._so, self._co, self._po, self._to
+        truth = hal.truth
+        P = self.period_ns
+        limit_ns = int(cfg.overrun_fraction * P)
+        policy = cfg.policy
+        threshold = cfg.fault_threshold
+        warn_ns = int(cfg.warn_interval_s * 1e9)
+        perf = time.perf_counter_ns
+        OK = Status.OK
+        FAULT = Status.FAULT
+        pend = self._pending
+        theta_d_word = ctrl_off + 4
+        theta_word = ctrl_off + 2
+        bad_run = 0
+        k = k_start
+        end = k_start + n
+        while k < end:
+            if self.stop_requested:
+                self._stop(k, StopReason.INTERRUPTED, FaultCode.INTERRUPTED)
+                return False
+            deadline = k * P
+            wake = clock.sleep_until(deadline)
+            t_a = perf()
+            st = hal.read(sample, k)
+            t_b = perf()
+            if st == OK:
+                bad_run = 0
+                if move_t0_ns < 0:
+                    move_t0_ns = sample[SMP_T_NS]
+                t_s = (sample[SMP_T_NS] - move_t0_ns) * 1e-9
+                code, flag, torque = tick_fn(
+                    step, lp, ls, cp, cs, sample[SMP_SIN], sample[SMP_COS], t_s, learn,
+                    rec, ctrl_off, n_out,
+                )
+                t_c = perf()
+                wst = hal.write(code, k)
+                t_d = perf()
+                if flag == FLAG_SATURATED:
+                    ctr.saturated += 1
+                    pend["sat"] += 1
+            else:
+                # no valid sample: compute nothing, the device holds the last command
+                bad_run += 1
+                ctr.bad_reads += 1
+                code, flag, torque = self.last_code, 0, float("nan")
+                t_c = t_b
+                wst = st
+                t_d = t_b
+            rec[W_KIND] = KIND_TICK
+            rec[W_TICK] = k
+            rec[W_TNS] = sample[SMP_T_NS]
+            rec[so] = sample[SMP_SEQ]
+            rec[so + 1] = sample[SMP_T_NS]
+            rec[so + 2] = sample[SMP_SIN]
+            rec[so + 3] = sample[SMP_COS]
+            rec[so + 4] = sample[SMP_CLIPPED]
+            rec[so + 5] = st
+            rec[co] = code
+            rec[co + 1] = torque
+            rec[co + 2] = flag
+            rec[co + 3] = wst
+            if po >= 0:
+                rec[po] = truth[0]
+                rec[po + 1] = truth[1]
+                rec[po + 2] = truth[2]
+            if sample[SMP_CLIPPED]:
+                ctr.clipped += 1
+                pend["clip"] += 1
+            rec[to] = deadline
+            rec[to + 1] = wake
+            rec[to + 2] = wake - deadline
+            rec[to + 3] = t_b - t_a
+            rec[to + 4] = t_c - t_b
+            rec[to + 5] = t_d - t_c
+            rec[to + 6] = self._last_log_ns
+            rec[to + 7] = t_d - t_a
+            i = stats.n
+            if i < stats.capacity:
+                stats.tick[i] = k
+                stats.lateness[i] = wake - deadline
+                stats.read[i] = t_b - t_a
+                stats.compute[i] = t_c - t_b
+                stats.write[i] = t_d - t_c
+                stats.log[i] = self._last_log_ns
+                stats.work[i] = t_d - t_a
+                if po >= 0:
+                    stats.error[i] = rec[theta_d_word] - truth[0]
+                else:
+                    stats.error[i] = rec[theta_d_word] - rec[theta_word]
+                stats.torque[i] = torque
+                stats.n = i + 1
+            if not sink.push(rec):
+                ctr.dropped += 1
+                pend["drop"] += 1
+            t_e = perf()
+            self._last_log_ns = t_e - t_d
+            if wst != OK and wst != Status.NO_DATA:
+                ctr.bad_writes += 1
+            self.last_code = code
+            # ---- safety checks (after logging, so the faulty tick is in the log)
+            if flag == FLAG_NONFINITE:
+                self._stop(k, StopReason.FAULT, FaultCode.NONFINITE_OUTPUT)
+                return False
+            if po >= 0 and not (truth[0] == truth[0] and truth[1] == truth[1]):
+                self._stop(k, StopReason.FAULT, FaultCode.NONFINITE_PLANT)
+                return False
+            if st == FAULT or wst == FAULT:
+                self._stop(k, StopReason.FAULT, FaultCode.HAL_ERROR, float(st))
+                return False
+            if bad_run > MAX_BAD_READS:
+                self._stop(k, StopReason.FAULT, FaultCode.LINK_LOST, float(bad_run))
+                return False
+            # ---- schedule: overrun detection and policy
+            done = clock.work_done(k)
+            if done - deadline > limit_ns:
+                ctr.overruns += 1
+                pend["overruns"] += 1
+                if t_e - t_a > pend["worst"]:
+                    pend["worst"] = t_e - t_a
+                if policy == "fault":
+                    ctr.bucket += 1
+                    if ctr.bucket > ctr.bucket_max:
+                        ctr.bucket_max = ctr.bucket
+                    if ctr.bucket >= threshold:
+                        self.event(k, Ev.POLICY_ACTION, float(PolicyAction.BUCKET_TRIP), ctr.bucket)
+                        self._flush_reports(k)
+                        self._stop(k, StopReason.FAULT, FaultCode.OVERRUN_BUCKET, ctr.bucket)
+                        return False
+            elif ctr.bucket > 0:
+                ctr.bucket -= 1
+            k_next = k + 1
+            if policy != "catch-up" and done >= k_next * P:
+                k_next = done // P + 1
+                skipped = k_next - k - 1
+                if skipped > 0:
+                    ctr.missed += skipped
+                    pend["missed"] += skipped
+            k = k_next
+            if deadline >= self._warn_next_ns and (
+                pend["overruns"] or pend["sat"] or pend["clip"] or pend["drop"]
+            ):
+                self._flush_reports(k - 1)
+                self._warn_next_ns = deadline + warn_ns
+        self._flush_reports(end - 1)
+        return True
