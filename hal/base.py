@@ -157,7 +157,7 @@ class Hal(ABC):
 
     # ------------------------------------------------------------------ real-time path
     def read(self, sample: np.ndarray, tick: int) -> Status:
-        """Fill ``sample`` (int64[N_SAMPLE]) with the sample for loop tick ``tick``. Never raises."""
+        """Fill ``sample`` (int64[N_SAMPLE]) with the sample for tick ``tick``. Never raises."""
         if self.state not in (State.OPEN, State.ENABLED):
             return Status.FAULT
         try:

@@ -40,6 +40,12 @@ class SimHal(Hal):
         self._gs = self.rig.initial_state(self._gp)
         self._codes = np.zeros(2, np.int64)
         self._period_ns = int(round(self.period_s * 1e9))
+        # compile and warm the rig functions on scratch copies before the first tick
+        gs = self._gs.copy()
+        rig_read(self._gp, gs, 0, self._codes)
+        rig_write(self._gp, gs, 0, self.zero_code)
+        rig_read(self._gp, gs, 1, self._codes)
+        rig_reset(self._gp, gs, 0.0, 0.0)
 
     def reset_rig(self) -> None:
         rig_reset(self._gp, self._gs, self.rig.plant.theta0, self.rig.plant.omega0)

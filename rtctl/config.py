@@ -229,13 +229,17 @@ def make_config(data: dict[str, Any]) -> RunConfig:
         raise ConfigError("controller", controller, "a law name")
     spec = get_law(controller)
     period = data.get("period_s", 0.0)
-    if isinstance(period, bool) or not isinstance(period, int | float) or not (
-        period == 0 or 1e-5 <= period <= 0.1
+    if (
+        isinstance(period, bool)
+        or not isinstance(period, int | float)
+        or not (period == 0 or 1e-5 <= period <= 0.1)
     ):
         raise ConfigError("period_s", period, "0 (the law's default) or 1e-5..0.1 s")
     duration = data.get("duration_s", 0.0)
-    if isinstance(duration, bool) or not isinstance(duration, int | float) or not (
-        0 <= duration <= 86400
+    if (
+        isinstance(duration, bool)
+        or not isinstance(duration, int | float)
+        or not (0 <= duration <= 86400)
     ):
         raise ConfigError("duration_s", duration, "0 (the whole move) or up to 86400 s")
     reps = data.get("repetitions", 1)

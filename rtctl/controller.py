@@ -144,8 +144,16 @@ def control_tick(
     return code, flag, dac_decode(dac_p, code)
 
 
-def bind_tick(law_step, lp: np.ndarray, ls: np.ndarray, cp: np.ndarray, cs: np.ndarray,
-              rec_width: int, ctrl_off: int, n_out: int):
+def bind_tick(
+    law_step,
+    lp: np.ndarray,
+    ls: np.ndarray,
+    cp: np.ndarray,
+    cs: np.ndarray,
+    rec_width: int,
+    ctrl_off: int,
+    n_out: int,
+):
     """Compile ``control_tick`` for ``law_step`` and return its compiled entry point.
 
     Calling a jitted function with a dispatcher argument from Python re-resolves the
@@ -154,8 +162,20 @@ def bind_tick(law_step, lp: np.ndarray, ls: np.ndarray, cp: np.ndarray, cs: np.n
     result with the same arguments as control_tick, law_step first.
     """
     rec = np.zeros(rec_width)
-    control_tick(law_step, lp.copy(), ls.copy(), cp.copy(), cs.copy(), 2048, 2048, 0.0, 1.0,
-                 rec, ctrl_off, n_out)
+    control_tick(
+        law_step,
+        lp.copy(),
+        ls.copy(),
+        cp.copy(),
+        cs.copy(),
+        2048,
+        2048,
+        0.0,
+        1.0,
+        rec,
+        ctrl_off,
+        n_out,
+    )
     for sig in control_tick.signatures:
         if getattr(sig[0], "dispatcher", None) is law_step:
             return control_tick.overloads[sig].entry_point

@@ -10,7 +10,7 @@ class RtctlError(Exception):
 
 
 class ConfigError(RtctlError):
-    """A configuration value is wrong. The message names the field, the value and what is allowed."""
+    """A configuration value is wrong; the message names the field, the value, what is allowed."""
 
     def __init__(self, field: str, value: object, allowed: str) -> None:
         self.field = field
@@ -32,4 +32,4 @@ class HalTimeoutError(HalOperationError):
 
 
 class LogFormatError(RtctlError):
-    """A file is not an rtctl MCAP log, is truncated beyond use, or has an unknown schema version."""
+    """Not an rtctl MCAP log, truncated beyond use, or of an unknown schema version."""

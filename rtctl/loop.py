@@ -180,8 +180,9 @@ class FixedPeriodLoop:
         self.last_code = hal.zero_code
 
     # ------------------------------------------------------------------ events
-    def event(self, tick: int, code: Ev, a0: float = 0, a1: float = 0, a2: float = 0,
-              a3: float = 0) -> None:
+    def event(
+        self, tick: int, code: Ev, a0: float = 0, a1: float = 0, a2: float = 0, a3: float = 0
+    ) -> None:
         """Hand an event record to the sink (rare; not per tick)."""
         e = self.evrec
         e[:] = 0.0
@@ -264,8 +265,18 @@ class FixedPeriodLoop:
                     move_t0_ns = sample[SMP_T_NS]
                 t_s = (sample[SMP_T_NS] - move_t0_ns) * 1e-9
                 code, flag, torque = tick_fn(
-                    step, lp, ls, cp, cs, sample[SMP_SIN], sample[SMP_COS], t_s, learn,
-                    rec, ctrl_off, n_out,
+                    step,
+                    lp,
+                    ls,
+                    cp,
+                    cs,
+                    sample[SMP_SIN],
+                    sample[SMP_COS],
+                    t_s,
+                    learn,
+                    rec,
+                    ctrl_off,
+                    n_out,
                 )
                 t_c = perf()
                 wst = hal.write(code, k)

@@ -51,7 +51,16 @@ def build_params(cls: type, overrides: dict[str, Any], where: str, base: Any = N
     obj = dataclasses.replace(start, **clean)
     validate = getattr(obj, "validate", None)
     if validate is not None:
-        validate()
+        try:
+            validate()
+        except ConfigError as err:
+            # a nested dataclass names its fields with its own short prefix ("dac.bits"):
+            # report the full path the user wrote ("rig.dac.bits")
+            leaf = err.field.split(".", 1)[-1]
+            full = f"{where}.{leaf}"
+            if full != err.field:
+                raise ConfigError(full, err.value, err.allowed) from None
+            raise
     return obj
 
 

@@ -69,7 +69,9 @@ class PlantConfig:
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"plant.{name}", v, "a finite number >= 0")
         if self.L <= self.R:
-            raise ConfigError("plant.L", self.L, f"greater than plant.R = {self.R} (cable geometry)")
+            raise ConfigError(
+                "plant.L", self.L, f"greater than plant.R = {self.R} (cable geometry)"
+            )
         if self.substep_s > 1e-3:
             raise ConfigError("plant.substep_s", self.substep_s, "at most 1e-3 s")
         for name in ("theta0", "omega0"):

@@ -109,8 +109,10 @@ class RecordLayout:
 
     @property
     def topics(self) -> tuple[Topic, ...]:
-        ctrl_fields = tuple((n, "f8") for n in INPUT_NAMES) + (("u", "f8"),) + tuple(
-            (n, "f8") for n in self.signals
+        ctrl_fields = (
+            tuple((n, "f8") for n in INPUT_NAMES)
+            + (("u", "f8"),)
+            + tuple((n, "f8") for n in self.signals)
         )
         spec = [
             (TOPIC_SAMPLE, "rtctl/msg/HalSample", SAMPLE_FIELDS),

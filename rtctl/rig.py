@@ -71,9 +71,13 @@ class RigConfig:
         self.resolver.validate()
         self.dac.validate()
         if not (isinstance(self.delay_ticks, int) and 0 <= self.delay_ticks < MAX_PENDING):
-            raise ConfigError("rig.delay_ticks", self.delay_ticks, f"an integer 0..{MAX_PENDING - 1}")
+            raise ConfigError(
+                "rig.delay_ticks", self.delay_ticks, f"an integer 0..{MAX_PENDING - 1}"
+            )
         if not (math.isfinite(self.torque_limit) and self.torque_limit >= 0):
-            raise ConfigError("rig.torque_limit", self.torque_limit, "a number >= 0 (N·m; 0 = none)")
+            raise ConfigError(
+                "rig.torque_limit", self.torque_limit, "a number >= 0 (N·m; 0 = none)"
+            )
 
     def params_array(self, period_s: float) -> np.ndarray:
         p = np.zeros(N_RIG_PARAMS)

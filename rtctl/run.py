@@ -107,8 +107,16 @@ def run(
     law = law or LawInstance.build(cfg)
     law.first_repetition_params()
     ctrl = controller_arrays(cfg)
-    tick_fn = bind_tick(law.spec.step, law.lp, law.ls, ctrl.params, ctrl.state, layout.width,
-                        layout.ctrl_offset, law.spec.n_out)
+    tick_fn = bind_tick(
+        law.spec.step,
+        law.lp,
+        law.ls,
+        ctrl.params,
+        ctrl.state,
+        layout.width,
+        layout.ctrl_offset,
+        law.spec.n_out,
+    )
     clock = clock or make_clock(cfg)
     n_rep = cfg.ticks_per_repetition
     capacity = n_rep * cfg.repetitions
@@ -143,8 +151,19 @@ def run(
         sink = NullSink()
 
     loop = FixedPeriodLoop(
-        hal, clock, cfg.loop, layout, sink, law.spec.step, law.lp, law.ls,
-        ctrl.params, ctrl.state, cfg.period_ns, capacity, tick_fn=tick_fn,
+        hal,
+        clock,
+        cfg.loop,
+        layout,
+        sink,
+        law.spec.step,
+        law.lp,
+        law.ls,
+        ctrl.params,
+        ctrl.state,
+        cfg.period_ns,
+        capacity,
+        tick_fn=tick_fn,
     )
     sched: SchedulingResult | None = None
     old_handlers: dict[int, Any] = {}
@@ -221,8 +240,12 @@ def tracking_metrics(error: np.ndarray, torque: np.ndarray) -> dict[str, float]:
     e = error[np.isfinite(error)]
     u = torque[np.isfinite(torque)]
     if e.size == 0:
-        return {"max_abs_error_deg": float("nan"), "rms_error_deg": float("nan"),
-                "max_abs_torque_Nm": float("nan"), "rms_torque_Nm": float("nan")}
+        return {
+            "max_abs_error_deg": float("nan"),
+            "rms_error_deg": float("nan"),
+            "max_abs_torque_Nm": float("nan"),
+            "rms_torque_Nm": float("nan"),
+        }
     return {
         "max_abs_error_deg": _deg(float(np.max(np.abs(e)))),
         "rms_error_deg": _deg(float(np.sqrt(np.mean(e * e)))),
@@ -231,8 +254,15 @@ def tracking_metrics(error: np.ndarray, torque: np.ndarray) -> dict[str, float]:
     }
 
 
-def summarize(cfg: RunConfig, loop: FixedPeriodLoop, hal: Hal, rep_bounds: list[int],
-              log_path: str, sched: SchedulingResult | None, wall_s: float) -> dict[str, Any]:
+def summarize(
+    cfg: RunConfig,
+    loop: FixedPeriodLoop,
+    hal: Hal,
+    rep_bounds: list[int],
+    log_path: str,
+    sched: SchedulingResult | None,
+    wall_s: float,
+) -> dict[str, Any]:
     """The run's summary (printed by the CLI, stored as MCAP metadata)."""
     st = loop.stats
     n = st.n
@@ -247,21 +277,23 @@ def summarize(cfg: RunConfig, loop: FixedPeriodLoop, hal: Hal, rep_bounds: list[
         "repetitions": len(rep_bounds),
     }
     out.update(tracking_metrics(st.error[:n], st.torque[:n]))
-    out.update({
-        "overruns": c.overruns,
-        "missed_periods": c.missed,
-        "dac_saturated_ticks": c.saturated,
-        "adc_clipped_samples": c.clipped,
-        "log_dropped": c.dropped,
-        "bad_reads": c.bad_reads,
-        "bad_writes": c.bad_writes,
-        "stop_reason": loop.stop_reason.name.lower(),
-        "fault": loop.fault.name.lower(),
-        "log": log_path,
-        "wall_s": wall_s,
-        "ticks_per_s": n / wall_s if wall_s > 0 else 0.0,
-        "realtime_ratio": (n * cfg.period) / wall_s if wall_s > 0 else 0.0,
-    })
+    out.update(
+        {
+            "overruns": c.overruns,
+            "missed_periods": c.missed,
+            "dac_saturated_ticks": c.saturated,
+            "adc_clipped_samples": c.clipped,
+            "log_dropped": c.dropped,
+            "bad_reads": c.bad_reads,
+            "bad_writes": c.bad_writes,
+            "stop_reason": loop.stop_reason.name.lower(),
+            "fault": loop.fault.name.lower(),
+            "log": log_path,
+            "wall_s": wall_s,
+            "ticks_per_s": n / wall_s if wall_s > 0 else 0.0,
+            "realtime_ratio": (n * cfg.period) / wall_s if wall_s > 0 else 0.0,
+        }
+    )
     # first tick excluded from timing (it pays for cache warm-up)
     sl = slice(1, n)
     out["timing"] = {
@@ -273,7 +305,7 @@ def summarize(cfg: RunConfig, loop: FixedPeriodLoop, hal: Hal, rep_bounds: list[
     if len(rep_bounds) > 1:
         bounds = rep_bounds + [n]
         out["per_repetition"] = [
-            tracking_metrics(st.error[a:b], st.torque[a:b]) for a, b in zip(bounds, bounds[1:])
+            tracking_metrics(st.error[a:b], st.torque[a:b]) for a, b in zip(bounds, bounds[1:], strict=False)
         ]
     out["hal_stats"] = hal.stats()
     if sched is not None:

@@ -222,7 +222,9 @@ def decoder_reset(s: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def resolver_decode(p: np.ndarray, s: np.ndarray, sin_code: float, cos_code: float, dt: float) -> None:
+def resolver_decode(
+    p: np.ndarray, s: np.ndarray, sin_code: float, cos_code: float, dt: float
+) -> None:
     """Decode one sample into the decoder state s (angle S_THETA, velocity S_OMEGA).
 
     dt is the time since the previous sample in s.
