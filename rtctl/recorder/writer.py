@@ -1,0 +1,616 @@
+"""The writer process: drains the record ring into an MCAP file, away from the control loop.
+
+Closing an MCAP chunk blocks for milliseconds, so the loop never writes the file itself: it
+pushes records into :class:`rtctl.recorder.ring.Ring` and this process, started with the
+``spawn`` context (it never inherits SCHED_FIFO or a CPU pin), turns each tick record into one
+message per topic.
+
+File content
+    - one ``ros2msg`` schema (``Topic.ros2msg()``) and one ``cdr`` channel per record topic; each
+      payload is the 4-byte CDR little-endian header ``00 01 00 00`` followed by the packed
+      ``Topic.dtype()`` fields (all 8 bytes wide, so no CDR padding);
+    - ``/events``: JSON (``jsonschema`` schema :data:`rtctl.events.EVENT_JSON_SCHEMA`), one message
+      per event record plus the writer's own LOG_DROP / WRITER_NOTE events;
+    - log_time = publish_time = ``epoch_ns + t_ns``, sequence = tick (mod 2**32);
+    - metadata ``rtctl`` (schema_version, layout, anything the caller passes) at the start,
+      ``rtctl.summary`` (caller's final summary) and ``rtctl.writer`` (counts) at the end.
+
+Throughput
+    ``mcap.Writer.add_message`` costs 3–5 µs, too slow for 50 000 ticks/s × 5 topics. Tick
+    messages therefore take a vectorised path: for a block of records one numpy structured array
+    holds every message *record* (opcode, length, channel, sequence, times, CDR payload) of every
+    topic, interleaved tick by tick; its bytes go into the mcap Writer's open chunk in one write,
+    with the chunk's message index and the file statistics updated from numpy arrays. That path
+    uses private attributes of ``mcap.Writer`` (checked against mcap 1.6.0); if they are missing
+    the writer falls back to one public ``add_message`` per message (same file, slower).
+
+Loss bounds
+    A chunk is closed (public ``Writer.flush()``) whenever it exceeds ``log_cfg.chunk_bytes`` and
+    at least every ``log_cfg.flush_interval_s`` while data arrives, so if this process itself is
+    killed only the open chunk is lost. If the *producer* dies (even SIGKILL), everything that
+    reached the ring is drained, a WRITER_NOTE PRODUCER_DIED event is written and the file is
+    finished normally. Ring drops (non-blocking pushes on a full ring) become LOG_DROP events.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import signal
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
+from mcap.writer import CompressionType, Writer
+
+from rtctl.config import LogConfig
+from rtctl.errors import RtctlError
+from rtctl.events import EVENT_JSON_SCHEMA, Ev, Event, WriterNote
+from rtctl.record import (
+    HEADER_WORDS,
+    KIND_EVENT,
+    KIND_TICK,
+    SCHEMA_VERSION,
+    TOPIC_EVENTS,
+    W_TICK,
+    W_TNS,
+    RecordLayout,
+    Topic,
+)
+from rtctl.recorder.ring import Ring
+
+CDR_HEADER = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation, options 0
+_CDR_HEADER_U4 = int.from_bytes(CDR_HEADER, "little")
+_MSG_FIXED = 2 + 4 + 8 + 8  # channel id, sequence, log_time, publish_time (bytes)
+IDLE_SLEEP_S = 0.0005  # writer sleep when the ring is empty, s
+ALIVE_CHECK_S = 0.05  # how often an idle writer checks that the producer still lives, s
+MAX_BLOCK_RECORDS = 8192  # upper bound of records converted per block
+
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+}
+
+
+class WriterError(RtctlError):
+    """The writer process failed or did not finish in time."""
+
+
+@dataclass(frozen=True)
+class WriterResult:
+    """What the writer process reports after finishing the file."""
+
+    path: str
+    messages: dict[str, int]  # messages written per topic (including /events)
+    dropped: int  # records the producer discarded because the ring was full
+    producer_died: bool  # the producer vanished before finishing; the file was finished anyway
+    records: int  # tick records converted
+    chunks_flushed: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------
+# message building
+
+
+def cdr_dtype(topic: Topic) -> np.dtype:
+    """Packed dtype of one CDR payload: the 4-byte encapsulation header, then the fields."""
+    names = ["_cdr"] + list(topic.dtype().names or ())
+    formats = ["<u4"] + [topic.dtype().fields[n][0] for n in names[1:]]  # type: ignore[index]
+    return np.dtype({"names": names, "formats": formats})
+
+
+def _fill_payload(out: np.ndarray, prefix: str, topic: Topic, blk: np.ndarray) -> None:
+    """Fill ``prefix + tick`` and the topic's fields of ``out`` from the float64 records."""
+    out[prefix + "tick"] = blk[:, W_TICK]
+    for i, (name, kind) in enumerate(topic.fields):
+        col = blk[:, topic.offset + i]
+        # i8 fields hold exact integers < 2**53 in the float64 words; the assignment casts them.
+        out[prefix + name] = col if kind == "f8" else col.astype(np.int64)
+
+
+class _TickPacker:
+    """Builds, for a block of tick records, every topic's MCAP Message records at once.
+
+    One row of :attr:`row` holds the Message records of all topics for one tick, back to back,
+    exactly as they are laid out in a chunk: opcode (u1), record length (u8), channel id (u2),
+    sequence (u4), log_time (u8), publish_time (u8), CDR header (u4), tick and fields.
+    """
+
+    def __init__(self, topics: tuple[Topic, ...], channel_ids: list[int]) -> None:
+        self.topics = topics
+        self.channel_ids = channel_ids
+        names: list[str] = []
+        formats: list[str] = []
+        self.record_offsets: list[int] = []  # byte offset of each topic's record inside a row
+        off = 0
+        for j, t in enumerate(topics):
+            self.record_offsets.append(off)
+            p = f"m{j}_"
+            hdr = [("_op", "u1"), ("_len", "<u8"), ("_ch", "<u2"), ("_seq", "<u4")]
+            hdr += [("_lt", "<u8"), ("_pt", "<u8"), ("_cdr", "<u4")]
+            for n, f in hdr:
+                names.append(p + n)
+                formats.append(f)
+            for n in t.dtype().names or ():
+                names.append(p + n)
+                formats.append(t.dtype().fields[n][0].str)  # type: ignore[index]
+            off += 9 + _MSG_FIXED + 4 + t.dtype().itemsize
+        self.row = np.dtype({"names": names, "formats": formats})
+        assert self.row.itemsize == off
+
+    def pack(self, blk: np.ndarray, epoch_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, log_times in ns) for tick records ``blk`` (n × width float64)."""
+        n = blk.shape[0]
+        rows = np.empty(n, dtype=self.row)
+        lt = blk[:, W_TNS].astype(np.int64) + np.int64(epoch_ns)
+        seq = blk[:, W_TICK].astype(np.int64) & 0xFFFFFFFF
+        for j, t in enumerate(self.topics):
+            p = f"m{j}_"
+            rows[p + "_op"] = int(Opcode.MESSAGE)
+            rows[p + "_len"] = _MSG_FIXED + 4 + t.dtype().itemsize
+            rows[p + "_ch"] = self.channel_ids[j]
+            rows[p + "_seq"] = seq
+            rows[p + "_lt"] = lt
+            rows[p + "_pt"] = lt
+            rows[p + "_cdr"] = _CDR_HEADER_U4
+            _fill_payload(rows, p, t, blk)
+        return rows, lt
+
+
+class _ArrayMessageIndex(MessageIndex):
+    """A MessageIndex whose (log_time, offset) entries are numpy arrays, written in one go."""
+
+    def __init__(self, channel_id: int) -> None:
+        super().__init__(channel_id=channel_id, records=[])
+        self._parts: list[np.ndarray] = []
+
+    def add(self, log_times: np.ndarray, offsets: np.ndarray) -> None:
+        part = np.empty((log_times.shape[0], 2), dtype="<u8")
+        part[:, 0] = log_times
+        part[:, 1] = offsets
+        self._parts.append(part)
+
+    def write(self, stream: Any) -> None:
+        data = np.concatenate(self._parts).tobytes() if self._parts else b""
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(data))
+        stream.write(data)
+        stream.finish_record()
+
+
+class _ChunkSink:
+    """Appends pre-built Message records to the mcap Writer's open chunk (mcap 1.6.0 internals)."""
+
+    def __init__(self, writer: Writer) -> None:
+        self._cb = writer._Writer__chunk_builder  # type: ignore[attr-defined]
+        self._stats = writer._Writer__statistics  # type: ignore[attr-defined]
+        if self._cb is None or not hasattr(self._cb, "record_writer"):
+            raise AttributeError("mcap Writer without a chunk builder")
+        for a in ("message_indices", "num_messages", "message_start_time", "message_end_time"):
+            getattr(self._cb, a)
+        for a in ("message_count", "channel_message_counts", "message_start_time"):
+            getattr(self._stats, a)
+
+    def write(self, rows: np.ndarray, lt: np.ndarray, packer: _TickPacker) -> None:
+        n = rows.shape[0]
+        if n == 0:
+            return
+        cb = self._cb
+        base = cb.count
+        cb.record_writer.write(rows.tobytes())
+        row_off = base + np.arange(n, dtype=np.uint64) * np.uint64(rows.dtype.itemsize)
+        for ch, roff in zip(packer.channel_ids, packer.record_offsets, strict=True):
+            idx = cb.message_indices.get(ch)
+            if idx is None:
+                idx = _ArrayMessageIndex(ch)
+                cb.message_indices[ch] = idx
+            idx.add(lt, row_off + np.uint64(roff))
+            self._stats.channel_message_counts[ch] += n
+        t0, t1 = int(lt.min()), int(lt.max())
+        n_msgs = n * len(packer.channel_ids)
+        if cb.num_messages == 0:
+            cb.message_start_time = t0
+        else:
+            cb.message_start_time = min(cb.message_start_time, t0)
+        cb.message_end_time = max(cb.message_end_time, t1)
+        cb.num_messages += n_msgs
+        st = self._stats
+        st.message_start_time = t0 if st.message_count == 0 else min(st.message_start_time, t0)
+        st.message_end_time = max(st.message_end_time, t1)
+        st.message_count += n_msgs
+
+
+def _public_write(writer: Writer, blk: np.ndarray, epoch_ns: int, packer: _TickPacker) -> None:
+    """Fallback: one public ``add_message`` per message (numpy builds each topic's payloads)."""
+    lt = (blk[:, W_TNS].astype(np.int64) + np.int64(epoch_ns)).tolist()
+    seq = (blk[:, W_TICK].astype(np.int64) & 0xFFFFFFFF).tolist()
+    for t, ch in zip(packer.topics, packer.channel_ids, strict=True):
+        dt = cdr_dtype(t)
+        arr = np.empty(blk.shape[0], dtype=dt)
+        arr["_cdr"] = _CDR_HEADER_U4
+        _fill_payload(arr, "", t, blk)
+        data = arr.tobytes()
+        sz = dt.itemsize
+        for i in range(blk.shape[0]):
+            writer.add_message(ch, lt[i], data[i * sz : (i + 1) * sz], lt[i], seq[i])
+
+
+def event_json(rec: np.ndarray) -> dict:
+    """The /events JSON object of one event record ``[KIND_EVENT, tick, t_ns, code, a0..a3]``."""
+    tick, t_ns = int(rec[W_TICK]), int(rec[W_TNS])
+    code = int(rec[HEADER_WORDS])
+    args = tuple(float(x) for x in rec[HEADER_WORDS + 1 : HEADER_WORDS + 5])
+    try:
+        ev = Ev(code)
+    except ValueError:
+        return {
+            "tick": tick,
+            "t_ns": t_ns,
+            "event": f"code_{code}",
+            "severity": "warning",
+            "text": f"unknown event code {code} args={list(args)}",
+        }
+    return Event(tick, t_ns, ev, args).to_json()  # type: ignore[arg-type]
+
+
+def _metadata_strings(d: dict[str, Any]) -> dict[str, str]:
+    """MCAP metadata values must be strings: non-strings are stored as JSON."""
+    return {str(k): v if isinstance(v, str) else json.dumps(v, default=str) for k, v in d.items()}
+
+
+# --------------------------------------------------------------------------------------------
+# the process
+
+
+def _producer_alive(pid: int) -> bool:
+    """True while process ``pid`` exists and is not a zombie."""
+    if pid <= 0:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            stat = fh.read()
+        state = stat[stat.rindex(b")") + 2 : stat.rindex(b")") + 3]
+        return state not in (b"Z", b"X")
+    except (OSError, ValueError):
+        return True
+
+
+def _detach_from_loop_scheduling() -> None:
+    """Make sure the writer runs SCHED_OTHER on every CPU, whatever the parent had."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
+    try:
+        os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+    except (OSError, AttributeError):
+        pass
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the loop, which finishes us
+    except (OSError, ValueError):
+        pass
+
+
+class _Recorder:
+    """State of the writer process: the MCAP writer, channels and counters."""
+
+    def __init__(
+        self,
+        path: str,
+        layout: RecordLayout,
+        metadata: dict[str, dict[str, str]],
+        log_cfg: LogConfig,
+        epoch_ns: int,
+        fast: bool,
+    ) -> None:
+        self.layout = layout
+        self.epoch_ns = int(epoch_ns)
+        self.chunk_bytes = log_cfg.chunk_bytes
+        self.flush_interval_s = log_cfg.flush_interval_s
+        self.writer = Writer(
+            path, chunk_size=log_cfg.chunk_bytes, compression=_COMPRESSION[log_cfg.compression]
+        )
+        self.writer.start(profile="", library="rtctl")
+        topics = layout.topics
+        ids = []
+        for t in topics:
+            sid = self.writer.register_schema(t.schema_name, "ros2msg", t.ros2msg().encode())
+            ids.append(self.writer.register_channel(t.name, "cdr", sid))
+        esid = self.writer.register_schema(
+            "rtctl.Event", "jsonschema", json.dumps(EVENT_JSON_SCHEMA).encode()
+        )
+        self.events_channel = self.writer.register_channel(TOPIC_EVENTS, "json", esid)
+        self.packer = _TickPacker(topics, ids)
+        self.sink: _ChunkSink | None = None
+        if fast:
+            try:
+                self.sink = _ChunkSink(self.writer)
+            except AttributeError:
+                self.sink = None
+        meta = {k: dict(v) for k, v in metadata.items()}
+        rt = meta.setdefault("rtctl", {})
+        rt.setdefault("schema_version", str(SCHEMA_VERSION))
+        rt.setdefault("layout", json.dumps(layout.to_dict()))
+        for name, d in meta.items():
+            self.writer.add_metadata(name, _metadata_strings(d))
+        self.counts = {t.name: 0 for t in topics}
+        self.counts[TOPIC_EVENTS] = 0
+        self.records = 0
+        self.last_tick = 0
+        self.last_t_ns = 0
+        self.dropped_reported = 0
+        self.flushes = 0
+        self.dirty = False
+        rows_per_chunk = max(1, log_cfg.chunk_bytes // max(1, self.packer.row.itemsize))
+        self.block_records = int(min(MAX_BLOCK_RECORDS, max(64, rows_per_chunk)))
+
+    def add_event(self, d: dict) -> None:
+        t = self.epoch_ns + int(d["t_ns"])
+        data = json.dumps(d, separators=(",", ":")).encode()
+        self.writer.add_message(self.events_channel, t, data, t, int(d["tick"]) & 0xFFFFFFFF)
+        self.counts[TOPIC_EVENTS] += 1
+        self.dirty = True
+
+    def writer_event(self, code: Ev, args: tuple[float, float, float, float]) -> None:
+        self.add_event(Event(self.last_tick, self.last_t_ns, code, args).to_json())
+
+    def handle_block(self, blk: np.ndarray) -> None:
+        """Write one block of ring records (ticks vectorised, then events in order)."""
+        kind = blk[:, 0]
+        ticks = blk[kind == KIND_TICK]
+        if ticks.shape[0]:
+            if self.sink is not None:
+                rows, lt = self.packer.pack(ticks, self.epoch_ns)
+                self.sink.write(rows, lt, self.packer)
+            else:
+                _public_write(self.writer, ticks, self.epoch_ns, self.packer)
+            for t in self.packer.topics:
+                self.counts[t.name] += ticks.shape[0]
+            self.records += ticks.shape[0]
+            self.dirty = True
+        ev_rows = np.nonzero(kind == KIND_EVENT)[0]
+        for i in ev_rows:
+            self.add_event(event_json(blk[i]))
+        self.last_tick = int(blk[-1, W_TICK])
+        self.last_t_ns = int(blk[-1, W_TNS])
+        cb = self.sink._cb if self.sink is not None else None
+        if cb is not None and cb.count > self.chunk_bytes:
+            self.flush()
+
+    def check_drops(self, total: int) -> None:
+        if total > self.dropped_reported:
+            since = float(total - self.dropped_reported)
+            self.writer_event(Ev.LOG_DROP, (since, float(total), 0.0, 0.0))
+            self.dropped_reported = total
+
+    def flush(self) -> None:
+        self.writer.flush()
+        self.flushes += 1
+        self.dirty = False
+
+    def finish(self, summary: dict | None, dropped: int, producer_died: bool) -> WriterResult:
+        self.check_drops(dropped)
+        if producer_died:
+            self.writer_event(Ev.WRITER_NOTE, (float(WriterNote.PRODUCER_DIED), 0, 0, 0))
+        self.writer.flush()
+        if summary is not None:
+            self.writer.add_metadata("rtctl.summary", _metadata_strings(summary))
+        self.writer.add_metadata(
+            "rtctl.writer",
+            {
+                "messages": json.dumps(self.counts),
+                "records": str(self.records),
+                "dropped": str(dropped),
+                "producer_died": "true" if producer_died else "false",
+            },
+        )
+        self.writer.finish()
+        return WriterResult(
+            path="",
+            messages=dict(self.counts),
+            dropped=dropped,
+            producer_died=producer_died,
+            records=self.records,
+            chunks_flushed=self.flushes,
+        )
+
+
+def _writer_main(
+    path: str,
+    layout: RecordLayout,
+    ring_name: str,
+    metadata: dict[str, dict[str, str]],
+    log_cfg: LogConfig,
+    epoch_ns: int,
+    conn: Any,
+    fast: bool,
+) -> None:
+    """Entry point of the writer process (spawned)."""
+    _detach_from_loop_scheduling()
+    ring = Ring.attach(ring_name)
+    try:
+        rec = _Recorder(path, layout, metadata, log_cfg, epoch_ns, fast)
+        conn.send(("started", None))
+        pid = ring.producer_pid
+        summary: dict | None = None
+        finish_req = False
+        died = False
+        conn_open = True
+        last_flush = time.monotonic()
+        last_alive = 0.0
+        while True:
+            stop = finish_req or died or ring.closed  # read before pending(): see _drained
+            n = ring.pending()
+            if n:
+                blk = ring.peek_block(rec.block_records)
+                rec.handle_block(blk)
+                ring.release(blk.shape[0])
+            rec.check_drops(ring.dropped)
+            now = time.monotonic()
+            if rec.dirty and now - last_flush >= rec.flush_interval_s:
+                rec.flush()
+                last_flush = now
+            if conn_open:
+                try:
+                    if conn.poll():
+                        msg, arg = conn.recv()
+                        if msg == "finish":
+                            finish_req = True
+                            summary = arg
+                except (EOFError, OSError):
+                    conn_open = False  # the parent is gone: only producer death ends us now
+            if n:
+                continue
+            if stop:
+                break  # everything published before the stop condition has been drained
+            if now - last_alive >= ALIVE_CHECK_S:
+                last_alive = now
+                if not _producer_alive(pid):
+                    died = True
+                    continue  # one more drain pass with stop set
+            time.sleep(IDLE_SLEEP_S)
+        result = rec.finish(summary, ring.dropped, died)
+        result = WriterResult(
+            path=path,
+            messages=result.messages,
+            dropped=result.dropped,
+            producer_died=died,
+            records=result.records,
+            chunks_flushed=result.chunks_flushed,
+        )
+        if conn_open:
+            try:
+                conn.send(("done", result))
+            except (OSError, BrokenPipeError):
+                pass
+    except BaseException as err:  # report, then let the process exit non-zero
+        try:
+            conn.send(("error", f"{type(err).__name__}: {err}"))
+        except Exception:
+            pass
+        raise
+    finally:
+        owner_gone = not _producer_alive(ring.producer_pid)
+        ring.close()
+        if owner_gone:
+            ring.unlink()  # the producer (the segment's owner) died: nobody else will remove it
+
+
+class WriterHandle:
+    """The parent's handle on a writer process."""
+
+    def __init__(self, proc: Any, conn: Any, path: str) -> None:
+        self._proc = proc
+        self._conn = conn
+        self.path = path
+        self.result: WriterResult | None = None
+
+    @property
+    def alive(self) -> bool:
+        return bool(self._proc.is_alive())
+
+    @property
+    def pid(self) -> int:
+        return int(self._proc.pid)
+
+    def finish(self, summary: dict | None = None, timeout: float = 30.0) -> WriterResult:
+        """End the run: the writer drains the ring, writes ``summary`` as metadata
+        ``rtctl.summary`` and finishes the file. Waits up to ``timeout`` s.
+
+        Call it after the last push. Safe to call twice (returns the first result).
+        """
+        if self.result is not None:
+            return self.result
+        deadline = time.monotonic() + timeout
+        try:
+            self._conn.send(("finish", summary))
+        except (OSError, BrokenPipeError):
+            pass
+        result: WriterResult | None = None
+        error = ""
+        while time.monotonic() < deadline:
+            try:
+                if self._conn.poll(min(0.1, max(0.0, deadline - time.monotonic()))):
+                    msg, arg = self._conn.recv()
+                    if msg == "done":
+                        result = arg
+                        break
+                    if msg == "error":
+                        error = str(arg)
+                        break
+            except (EOFError, OSError):
+                error = "writer process exited without a result"
+                break
+            if not self._proc.is_alive() and not self._conn.poll():
+                error = f"writer process exited (code {self._proc.exitcode}) without a result"
+                break
+        self._proc.join(max(0.1, deadline - time.monotonic()))
+        if result is None:
+            if self._proc.is_alive():
+                self.kill()
+                error = error or f"writer did not finish within {timeout} s"
+            self._conn.close()
+            raise WriterError(f"MCAP writer for {self.path}: {error}")
+        self._conn.close()
+        self.result = result
+        return result
+
+    def kill(self) -> None:
+        """SIGKILL the writer (tests: simulate a writer crash)."""
+        if self._proc.is_alive():
+            self._proc.kill()
+        self._proc.join(5.0)
+
+
+def start_writer(
+    path: str,
+    layout: RecordLayout,
+    ring_name: str,
+    metadata: dict[str, dict[str, str]],
+    log_cfg: LogConfig,
+    epoch_ns: int,
+    *,
+    fast: bool = True,
+    start_timeout: float = 30.0,
+) -> WriterHandle:
+    """Start the writer process on ring ``ring_name``, writing MCAP file ``path``.
+
+    ``epoch_ns`` (ns since the Unix epoch) is added to each record's ``t_ns`` to form MCAP log
+    times. ``metadata`` is written at the start (``rtctl`` gets schema_version and layout added
+    if missing). ``fast=False`` forces the public ``add_message`` path (tests). Waits up to
+    ``start_timeout`` s until the file is open (raises WriterError otherwise).
+    """
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=True)
+    proc = ctx.Process(
+        target=_writer_main,
+        args=(str(path), layout, ring_name, metadata, log_cfg, int(epoch_ns), child, fast),
+        name="rtctl-writer",
+        daemon=False,
+    )
+    proc.start()
+    child.close()
+    handle = WriterHandle(proc, parent, str(path))
+    try:
+        ok = parent.poll(start_timeout)
+        msg, arg = parent.recv() if ok else ("error", f"no answer within {start_timeout} s")
+    except (EOFError, OSError):
+        msg, arg = "error", f"writer process exited (code {proc.exitcode})"
+    if msg != "started":
+        handle.kill()
+        parent.close()
+        raise WriterError(f"MCAP writer for {path} failed to start: {arg}")
+    return handle
