@@ -56,11 +56,10 @@ def build_params(cls: type, overrides: dict[str, Any], where: str, base: Any = N
         except ConfigError as err:
             # a nested dataclass names its fields with its own short prefix ("dac.bits"):
             # report the full path the user wrote ("rig.dac.bits")
+            if err.field.startswith(where + "."):
+                raise
             leaf = err.field.split(".", 1)[-1]
-            full = f"{where}.{leaf}"
-            if full != err.field:
-                raise ConfigError(full, err.value, err.allowed) from None
-            raise
+            raise ConfigError(f"{where}.{leaf}", err.value, err.allowed) from None
     return obj
 
 
