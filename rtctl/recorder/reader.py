@@ -311,8 +311,7 @@ def read_log(path: str | Path) -> LogData:
 def _check_recoverable(scan: _Scan, path: str | Path) -> None:
     if not scan.complete and not scan.parts:
         raise LogFormatError(
-            f"{path}: truncated MCAP file with nothing recoverable (no complete chunk; "
-            f"{scan.note})"
+            f"{path}: truncated MCAP file with nothing recoverable (no complete chunk; {scan.note})"
         )
 
 
