@@ -305,7 +305,8 @@ def summarize(
     if len(rep_bounds) > 1:
         bounds = rep_bounds + [n]
         out["per_repetition"] = [
-            tracking_metrics(st.error[a:b], st.torque[a:b]) for a, b in zip(bounds, bounds[1:], strict=False)
+            tracking_metrics(st.error[a:b], st.torque[a:b])
+            for a, b in zip(bounds, bounds[1:], strict=False)
         ]
     out["hal_stats"] = hal.stats()
     if sched is not None:

@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-import pytest
 
 from hal.base import Status
 from hal.sim import SimHal
