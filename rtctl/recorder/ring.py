@@ -86,7 +86,9 @@ class Ring:
         hdr[_W_PID] = os.getpid()
         hdr[_W_MAGIC] = RING_MAGIC
         hdr.release()
-        return cls(shm, owner=True)
+        ring = cls(shm, owner=True)
+        ring._slots.fill(0.0)  # fault every page in now, not in the loop's first lap
+        return ring
 
     @classmethod
     def attach(cls, name: str) -> Ring:
@@ -211,6 +213,19 @@ class Ring:
             return
         s.close()
         self.unlink_segment(s)
+
+    def __del__(self) -> None:
+        # Garbage-collected without close(): release our views so the mapping can close (no
+        # unlink here; an owner that never closed leaves the segment to the resource tracker).
+        shm = getattr(self, "_shm", None)
+        if shm is not None:
+            self._shm = None
+            self._slots = None  # type: ignore[assignment]
+            try:
+                self._hdr.release()
+                shm.close()
+            except (BufferError, ValueError):
+                pass
 
     def __enter__(self) -> Ring:
         return self

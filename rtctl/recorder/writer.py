@@ -592,6 +592,9 @@ def start_writer(
     times. ``metadata`` is written at the start (``rtctl`` gets schema_version and layout added
     if missing). ``fast=False`` forces the public ``add_message`` path (tests). Waits up to
     ``start_timeout`` s until the file is open (raises WriterError otherwise).
+
+    The "spawn" start method re-imports the caller's ``__main__`` module in the child, so a
+    script that calls this must keep its work under ``if __name__ == "__main__":``.
     """
     ctx = mp.get_context("spawn")
     parent, child = ctx.Pipe(duplex=True)
