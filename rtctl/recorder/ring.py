@@ -52,7 +52,7 @@ class Ring:
     """
 
     def __init__(self, shm: shared_memory.SharedMemory, owner: bool) -> None:
-        self._shm: shared_memory.SharedMemory | None = shm
+        self._shm: shared_memory.SharedMemory | None = None  # set once fully built
         self.owner = owner
         self.name: str = shm.name
         hdr = shm.buf[:HEADER_BYTES].cast("q")
@@ -70,6 +70,7 @@ class Ring:
         self._w = int(hdr[_W_WRITE])
         self._r_cache = int(hdr[_W_READ])
         self._dropped = int(hdr[_W_DROPPED])
+        self._shm = shm
 
     # ---- construction
     @classmethod
