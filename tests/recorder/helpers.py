@@ -45,24 +45,38 @@ def shm_names() -> set[str]:
     return set(os.listdir("/dev/shm"))
 
 
-def leak_guard():  # noqa: ANN201  (a generator fixture body)
-    """Fail the test if it leaves a shared-memory segment or a child process behind."""
+def leak_guard(monkeypatch):  # noqa: ANN201  (a generator fixture body)
+    """Fail the test if it leaves a ring's shared-memory segment or a child process behind.
+
+    Only segments made through ``Ring.create`` during the test are tracked (other people's
+    processes on the machine create segments in /dev/shm too; they are never touched).
+    """
     import multiprocessing as mp
 
-    before = shm_names()
-    yield
+    from rtctl.recorder.ring import Ring
+
+    made: list[str] = []
+    real_create = Ring.create.__func__
+
+    def tracking_create(cls, capacity: int, width: int) -> Ring:
+        ring = real_create(cls, capacity, width)
+        made.append(ring.name)
+        return ring
+
+    monkeypatch.setattr(Ring, "create", classmethod(tracking_create))
+    yield made
     children = mp.active_children()
     for p in children:
         p.kill()
         p.join(5)
-    left = shm_names() - before
+    left = sorted(set(made) & shm_names())
     for name in left:
         try:
             os.unlink(os.path.join("/dev/shm", name))
         except OSError:
             pass
     assert not children, f"test left child processes running: {children}"
-    assert not left, f"test left shared-memory segments: {sorted(left)}"
+    assert not left, f"test left shared-memory segments: {left}"
 
 
 def write_log(
