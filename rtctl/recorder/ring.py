@@ -51,6 +51,8 @@ class Ring:
     :meth:`attach` (by name, e.g. in the writer process). Use it as a context manager.
     """
 
+    _created = 0  # rings created by this process (part of the segment name)
+
     def __init__(self, shm: shared_memory.SharedMemory, owner: bool) -> None:
         self._shm: shared_memory.SharedMemory | None = None  # set once fully built
         self.owner = owner
@@ -78,7 +80,17 @@ class Ring:
         """A new ring of ``capacity`` records of ``width`` float64 words; the caller owns it."""
         if capacity < 2 or width < 1:
             raise ValueError(f"ring capacity {capacity} must be >= 2 and width {width} >= 1")
-        shm = shared_memory.SharedMemory(create=True, size=HEADER_BYTES + capacity * width * 8)
+        # named rtctl_<creator pid>_<n> so leak checks can tell this process's rings apart
+        size = HEADER_BYTES + capacity * width * 8
+        while True:  # a crashed earlier process with our pid may have left a segment behind
+            cls._created += 1
+            try:
+                shm = shared_memory.SharedMemory(
+                    name=f"rtctl_{os.getpid()}_{cls._created}", create=True, size=size
+                )
+                break
+            except FileExistsError:
+                continue
         hdr = shm.buf[:HEADER_BYTES].cast("q")
         for i in range(HEADER_BYTES // 8):
             hdr[i] = 0
