@@ -169,8 +169,8 @@ class Heartbeat:
     node: int
     state: DriveState
     fault: DriveFault
-    bad_frames: int  # frames the drive could not parse
-    rejected_cmds: int  # duplicate + out-of-order + stale + wrong-host torque commands
+    bad_frames: int  # received frames the drive could not parse (any id)
+    rejected_cmds: int  # duplicate + out-of-order + stale torque commands + wrong-host commands
     lost_cmds: int  # gaps in the accepted sequence numbers
 
 
