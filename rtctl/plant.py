@@ -122,7 +122,7 @@ def friction_torque(p: np.ndarray, omega: float) -> float:
     return p[P_BV] * omega + p[P_TC] * math.tanh(omega / p[P_WC])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def acceleration(p: np.ndarray, theta: float, omega: float, u: float) -> float:
     """theta'' in rad/s² for torque u (N·m), from (3.6) plus friction."""
     R = p[P_R]
@@ -142,7 +142,7 @@ def acceleration(p: np.ndarray, theta: float, omega: float, u: float) -> float:
     return (u - coriolis * omega * omega - grav - fric) / inert
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rk4_step(p: np.ndarray, x: np.ndarray, u: float, h: float) -> None:
     """Advance x = [theta, omega] in place by one RK4 step of h seconds at constant torque u."""
     th = x[0]

@@ -107,7 +107,7 @@ def rig_reset(p: np.ndarray, s: np.ndarray, theta: float, omega: float) -> None:
     s[RS_TORQUE] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apply_due(p: np.ndarray, s: np.ndarray, tick: int) -> None:
     """Make the newest pending command whose effective tick <= tick the applied one."""
     n = int(s[RS_NPEND])

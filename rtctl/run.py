@@ -180,7 +180,7 @@ def run(
     rep_bounds: list[int] = []
     ticks_done = 0
     exc: BaseException | None = None
-    t_wall0 = time.perf_counter()
+    t_wall0 = time.perf_counter()  # reset at the first tick, after open/enable
     try:
         if cfg.loop.clock == "realtime":
             sched = setup_realtime(cfg.loop.fifo, cfg.loop.fifo_priority, cfg.loop.cpu)
@@ -190,6 +190,7 @@ def run(
         if sched is not None:
             loop.event(0, Ev.SCHEDULING, float(sched.fifo), sched.priority, sched.cpu)
         k = 0
+        t_wall0 = time.perf_counter()
         for rep in range(cfg.repetitions):
             if rep > 0:
                 hal.reset_rig()

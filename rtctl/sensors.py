@@ -177,7 +177,7 @@ def gaussian(seed: float, index: int) -> float:
 
 
 # ----------------------------------------------------------------------------- ADC
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def adc_code(v: float, bits: float) -> tuple[int, int]:
     """(code, clipped) for a voltage v in units of the half range."""
     n = 1 << int(bits)
@@ -189,7 +189,7 @@ def adc_code(v: float, bits: float) -> tuple[int, int]:
     return int(c), 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def resolver_encode(p: np.ndarray, theta: float, index: int, codes: np.ndarray) -> int:
     """Sample the resolver at mechanical angle theta (rad) as ADC codes.
 
@@ -209,7 +209,7 @@ def resolver_encode(p: np.ndarray, theta: float, index: int, codes: np.ndarray) 
     return ks + kc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _wrap_pi(a: float) -> float:
     return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
 
@@ -221,7 +221,7 @@ def decoder_reset(s: np.ndarray) -> None:
         s[i] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def resolver_decode(
     p: np.ndarray, s: np.ndarray, sin_code: float, cos_code: float, dt: float
 ) -> None:
@@ -263,7 +263,7 @@ def resolver_decode(
 
 
 # ----------------------------------------------------------------------------- DAC
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dac_encode(p: np.ndarray, u: float) -> tuple[int, int]:
     """(code, flag) for torque u in N·m. flag: 0 ok, 1 saturated, 2 non-finite (zero code)."""
     mid = 1 << (int(p[A_BITS]) - 1)
@@ -278,7 +278,7 @@ def dac_encode(p: np.ndarray, u: float) -> tuple[int, int]:
     return int(c), 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dac_decode(p: np.ndarray, code: int) -> float:
     """Torque in N·m that a DAC code commands."""
     mid = 1 << (int(p[A_BITS]) - 1)

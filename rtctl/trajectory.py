@@ -72,7 +72,7 @@ class TrajectoryConfig:
         return p
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def evaluate(p: np.ndarray, t: float, out: np.ndarray) -> None:
     """Desired angle, speed and acceleration at time t (s) into out[0:3] (rad, rad/s, rad/s²)."""
     a = p[T_ACC]
