@@ -28,7 +28,9 @@ from rtctl.record import (
 from rtctl.rig import RS_OMEGA, RS_THETA, RS_TORQUE, rig_read, rig_write
 
 
-@njit(cache=True)
+# not cache=True: numba cannot cache signatures that take a dispatcher (the law) reliably:
+# saving the index can fail with "underlying object has vanished" after a law changes.
+@njit
 def simulate(
     law_step,
     lp: np.ndarray,

@@ -33,6 +33,9 @@ class LockstepClock:
     def now_ns(self) -> int:
         return self._now
 
+    def start(self) -> None:
+        """Schedule time 0 is now (virtual time: nothing to do)."""
+
     def sleep_until(self, t_ns: int) -> int:
         if t_ns > self._now:
             self._now = t_ns
@@ -66,6 +69,11 @@ class RealtimeClock:
 
     def now_ns(self) -> int:
         return time.perf_counter_ns() - self._t0
+
+    def start(self) -> None:
+        """Make schedule time 0 now: called right before the first tick, so that start-up work
+        (writer spawn, HAL open) does not make the first deadlines late."""
+        self._t0 = time.perf_counter_ns()
 
     def sleep_until(self, t_ns: int) -> int:
         perf = time.perf_counter_ns

@@ -95,7 +95,9 @@ def controller_reset(cs: np.ndarray) -> None:
     cs[CS_HAS_PREV] = 0.0
 
 
-@njit(cache=True)
+# not cache=True: numba cannot cache signatures that take a dispatcher (the law) reliably:
+# saving the index can fail with "underlying object has vanished" after a law changes.
+@njit
 def control_tick(
     law_step,
     lp: np.ndarray,

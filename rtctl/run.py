@@ -190,6 +190,8 @@ def run(
         if sched is not None:
             loop.event(0, Ev.SCHEDULING, float(sched.fifo), sched.priority, sched.cpu)
         k = 0
+        if hasattr(clock, "start"):
+            clock.start()
         t_wall0 = time.perf_counter()
         for rep in range(cfg.repetitions):
             if rep > 0:
@@ -223,7 +225,6 @@ def run(
         loop.event(last_tick, Ev.RUN_STOP, ticks_done, float(loop.stop_reason))
         summary = summarize(cfg, loop, hal, rep_bounds, path, sched, wall)
         if writer is not None:
-            ring.close_producer()
             res = writer.finish(summary, timeout=60.0)
             summary["log_messages"] = getattr(res, "messages", None)
             ring.close()

@@ -269,6 +269,9 @@ def _metadata_strings(d: dict[str, Any]) -> dict[str, str]:
 # the process
 
 
+FINISH_GRACE_S = 2.0  # how long a closed ring waits for the finish message and summary
+
+
 def _producer_alive(pid: int) -> bool:
     """True while process ``pid`` exists and is not a zombie."""
     if pid <= 0:
@@ -475,6 +478,16 @@ def _writer_main(
             if n:
                 continue
             if stop:
+                if conn_open and not finish_req and not died:
+                    # closed flag without a finish message yet: the summary may be in flight
+                    try:
+                        if conn.poll(FINISH_GRACE_S):
+                            msg, arg = conn.recv()
+                            if msg == "finish":
+                                finish_req = True
+                                summary = arg
+                    except (EOFError, OSError):
+                        conn_open = False
                 break  # everything published before the stop condition has been drained
             if now - last_alive >= ALIVE_CHECK_S:
                 last_alive = now
