@@ -22,6 +22,7 @@ public methods here do the shared checks and catch whatever the private hooks ``
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from enum import IntEnum
 from typing import Any, ClassVar, Protocol
 
@@ -76,6 +77,8 @@ class Hal(ABC):
     can_reset: ClassVar[bool] = False
     #: the backend paces the loop itself (read() blocks until the device's sample arrives)
     paces_loop: ClassVar[bool] = False
+    #: "can" or "serial" for bridge backends, whose raw frames are logged on /<link>/frames
+    link: ClassVar[str] = ""
 
     def __init__(self, options: dict[str, Any], rig: Any, period_s: float) -> None:
         self.options = self.validate_options(dict(options))
@@ -86,6 +89,9 @@ class Hal(ABC):
         self.max_code = (1 << rig.dac.bits) - 1
         self.truth: np.ndarray | None = np.zeros(3) if self.has_truth else None
         self.counters: dict[str, int] = {"read_errors": 0, "write_errors": 0, "no_data": 0}
+        #: set by the run before open(): frame_log(tick, t_ns, direction, arbitration_id, data)
+        #: hands one raw frame to the log (rtctl.record.FRAME_RX / FRAME_TX). Never blocks.
+        self.frame_log: Callable[[int, int, int, int, bytes], None] | None = None
 
     # ------------------------------------------------------------------ setup (raises)
     @classmethod

@@ -55,9 +55,9 @@ def controller_arrays(cfg: RunConfig) -> ControllerArrays:
     return ControllerArrays.build(cfg.period, cfg.rig.resolver, cfg.trajectory, cfg.rig.dac)
 
 
-def layout_for(cfg: RunConfig, has_truth: bool = True) -> RecordLayout:
+def layout_for(cfg: RunConfig, has_truth: bool = True, link: str = "") -> RecordLayout:
     spec = get_law(cfg.controller)
-    return RecordLayout(law=spec.name, signals=spec.signals, has_truth=has_truth)
+    return RecordLayout(law=spec.name, signals=spec.signals, has_truth=has_truth, link=link)
 
 
 def run_batch(cfg: RunConfig, law: LawInstance | None = None) -> list[BatchResult]:

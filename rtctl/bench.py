@@ -140,7 +140,8 @@ def cmd_bench_loop(args: argparse.Namespace) -> int:
         pc = out["pycontrol"]
         print(
             f"python-control input_output_response, same PID loop 15 s: {pc['pycontrol_s']:.2f} s "
-            f"(max err {pc['pycontrol_max_err_deg']:.3f}°); rtctl batch {pc['rtctl_batch_s'] * 1e3:.1f} ms "
+            f"(max err {pc['pycontrol_max_err_deg']:.3f}°); "
+            f"rtctl batch {pc['rtctl_batch_s'] * 1e3:.1f} ms "
             f"({pc['batch_speedup']:.0f}× faster); rtctl lockstep loop with logging "
             f"{pc['rtctl_lockstep_logged_s']:.2f} s ({pc['lockstep_speedup']:.1f}× faster)"
         )

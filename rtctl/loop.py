@@ -43,6 +43,7 @@ from rtctl.events import Ev, FaultCode, PolicyAction, StopReason
 from rtctl.laws.base import N_INPUTS
 from rtctl.record import (
     KIND_EVENT,
+    KIND_FRAME,
     KIND_TICK,
     TOPIC_COMMAND,
     TOPIC_CTRL,
@@ -169,6 +170,7 @@ class FixedPeriodLoop:
         self.fault = FaultCode.NONE
         self.rec = np.zeros(layout.width)
         self.evrec = np.zeros(layout.width)
+        self.frrec = np.zeros(layout.width)
         self.sample = np.zeros(N_SAMPLE, np.int64)
         self._so = layout.topic(TOPIC_SAMPLE).offset
         self._co = layout.topic(TOPIC_COMMAND).offset
@@ -191,6 +193,21 @@ class FixedPeriodLoop:
         e[W_TNS] = tick * self.period_ns
         e[3], e[4], e[5], e[6], e[7] = float(code), a0, a1, a2, a3
         if not self.sink.push(e):
+            self.counters.dropped += 1
+
+    def frame(self, tick: int, t_ns: int, direction: int, arbitration_id: int, data: bytes) -> None:
+        """Hand a raw link frame (bridge backends) to the sink as a KIND_FRAME record."""
+        f = self.frrec
+        f[W_KIND] = KIND_FRAME
+        f[W_TICK] = tick
+        f[W_TNS] = t_ns
+        f[3] = direction
+        f[4] = arbitration_id
+        n = len(data)
+        f[5] = n
+        for i in range(8):
+            f[6 + i] = data[i] if i < n else 0
+        if not self.sink.push(f):
             self.counters.dropped += 1
 
     def _flush_reports(self, tick: int) -> None:

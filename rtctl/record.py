@@ -11,7 +11,9 @@ Record words (float64; integer fields hold exact integers < 2**53)::
     [2] t_ns      sample time, ns since the start of the run (virtual in lockstep)
     then each topic's payload fields, in TOPICS order.
 
-An event record reuses the same width: ``[KIND_EVENT, tick, t_ns, code, a0, a1, a2, a3]``.
+An event record reuses the same width: ``[KIND_EVENT, tick, t_ns, code, a0, a1, a2, a3]``;
+a raw link frame (bridge backends) is ``[KIND_FRAME, tick, t_ns, direction, arbitration_id,
+dlc, d0 .. d7]`` and becomes one message on ``/can/frames`` or ``/serial/frames``.
 
 Topic layouts are versioned by SCHEMA_VERSION: changing a topic's fields bumps it.
 """
@@ -28,6 +30,7 @@ SCHEMA_VERSION = 1
 
 KIND_TICK = 1.0
 KIND_EVENT = 2.0
+KIND_FRAME = 3.0
 W_KIND = 0
 W_TICK = 1
 W_TNS = 2
@@ -72,7 +75,24 @@ TOPIC_CTRL = "/ctrl/state"
 TOPIC_TIMING = "/loop/timing"
 TOPIC_EVENTS = "/events"
 
+FRAME_RX = 0  # device -> host
+FRAME_TX = 1  # host -> device
+FRAME_FIELDS = (
+    ("t_ns", "i8"),  # when the frame was received or sent, ns since run start
+    ("direction", "i8"),  # FRAME_RX (drive -> host) or FRAME_TX (host -> drive)
+    ("arbitration_id", "i8"),  # CAN id (the serial framing carries the same id)
+    ("dlc", "i8"),  # payload length, bytes
+    ("data", "u1x8"),  # payload, zero padded to 8 bytes
+)
+FRAME_WORDS = 3 + 3 + 8
+
 EVENT_WORDS = 5  # code + 4 arguments
+
+
+def _np_field(name: str, kind: str) -> tuple:
+    if kind == "u1x8":  # fixed array: CDR writes it without a length prefix
+        return (name, "u1", (8,))
+    return (name, "<" + kind)
 
 
 @dataclass(frozen=True)
@@ -90,11 +110,11 @@ class Topic:
 
     def dtype(self) -> np.dtype:
         """Little-endian packed dtype of one message (tick first)."""
-        return np.dtype([("tick", "<i8")] + [(n, "<" + t) for n, t in self.fields])
+        return np.dtype([("tick", "<i8")] + [_np_field(n, t) for n, t in self.fields])
 
     def ros2msg(self) -> str:
-        """The ROS 2 .msg definition Foxglove decodes (CDR, all fields 8-byte aligned)."""
-        kinds = {"i8": "int64", "f8": "float64"}
+        """The ROS 2 .msg definition Foxglove decodes (CDR; 8-byte fields stay aligned)."""
+        kinds = {"i8": "int64", "f8": "float64", "u1x8": "uint8[8]"}
         lines = ["int64 tick"] + [f"{kinds[t]} {n}" for n, t in self.fields]
         return "\n".join(lines) + "\n"
 
@@ -106,6 +126,7 @@ class RecordLayout:
     law: str
     signals: tuple[str, ...]
     has_truth: bool
+    link: str = ""  # "can" or "serial" for bridge backends: raw frames are logged too
 
     @property
     def topics(self) -> tuple[Topic, ...]:
@@ -130,6 +151,13 @@ class RecordLayout:
             off += len(fields)
         return tuple(out)
 
+    @property
+    def frame_topic(self) -> Topic | None:
+        """The raw-frame topic of a bridge backend (not a per-tick topic), or None."""
+        if not self.link:
+            return None
+        return Topic(f"/{self.link}/frames", "rtctl/msg/LinkFrame", FRAME_FIELDS, HEADER_WORDS)
+
     def topic(self, name: str) -> Topic:
         for t in self.topics:
             if t.name == name:
@@ -147,7 +175,7 @@ class RecordLayout:
     @property
     def width(self) -> int:
         t = self.topics[-1]
-        return max(t.offset + t.width, HEADER_WORDS + EVENT_WORDS)
+        return max(t.offset + t.width, HEADER_WORDS + EVENT_WORDS, FRAME_WORDS)
 
     @property
     def ctrl_offset(self) -> int:
@@ -155,8 +183,18 @@ class RecordLayout:
         return self.topic(TOPIC_CTRL).offset
 
     def to_dict(self) -> dict:
-        return {"law": self.law, "signals": list(self.signals), "has_truth": self.has_truth}
+        return {
+            "law": self.law,
+            "signals": list(self.signals),
+            "has_truth": self.has_truth,
+            "link": self.link,
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> RecordLayout:
-        return cls(law=str(d["law"]), signals=tuple(d["signals"]), has_truth=bool(d["has_truth"]))
+        return cls(
+            law=str(d["law"]),
+            signals=tuple(d["signals"]),
+            has_truth=bool(d["has_truth"]),
+            link=str(d.get("link", "")),
+        )

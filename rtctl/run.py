@@ -103,7 +103,7 @@ def run(
     as ``progress(repetition, repetitions)``.
     """
     hal = hal or make_hal(cfg)
-    layout = layout_for(cfg, has_truth=hal.has_truth)
+    layout = layout_for(cfg, has_truth=hal.has_truth, link=hal.link)
     law = law or LawInstance.build(cfg)
     law.first_repetition_params()
     ctrl = controller_arrays(cfg)
@@ -165,6 +165,8 @@ def run(
         capacity,
         tick_fn=tick_fn,
     )
+    if hal.link:
+        hal.frame_log = loop.frame
     sched: SchedulingResult | None = None
     old_handlers: dict[int, Any] = {}
 

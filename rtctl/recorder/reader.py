@@ -245,8 +245,9 @@ def read_log(path: str | Path) -> LogData:
     scan = _scan(path)
     _check_recoverable(scan, path)
     layout, version = _layout_from_metadata(scan, path)
-    by_topic: dict[str, Topic] = {t.name: t for t in layout.topics}
-    topics: dict[str, np.ndarray] = {t.name: np.empty(0, dtype=t.dtype()) for t in layout.topics}
+    decoded = layout.topics + ((layout.frame_topic,) if layout.frame_topic else ())
+    by_topic: dict[str, Topic] = {t.name: t for t in decoded}
+    topics: dict[str, np.ndarray] = {t.name: np.empty(0, dtype=t.dtype()) for t in decoded}
     events: list[dict] = []
     counts: dict[str, int] = {t.name: 0 for t in layout.topics}
     counts[TOPIC_EVENTS] = 0

@@ -38,6 +38,7 @@ import json
 import multiprocessing as mp
 import os
 import signal
+import struct
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -53,6 +54,7 @@ from rtctl.events import EVENT_JSON_SCHEMA, Ev, Event, WriterNote
 from rtctl.record import (
     HEADER_WORDS,
     KIND_EVENT,
+    KIND_FRAME,
     KIND_TICK,
     SCHEMA_VERSION,
     TOPIC_EVENTS,
@@ -96,6 +98,10 @@ class WriterResult:
 
 # --------------------------------------------------------------------------------------------
 # message building
+
+
+# one raw link frame message: CDR header, tick, t_ns, direction, id, dlc, data[8]
+_FRAME_STRUCT = struct.Struct("<I5q8s")
 
 
 def cdr_dtype(topic: Topic) -> np.dtype:
@@ -336,6 +342,11 @@ class _Recorder:
             "rtctl.Event", "jsonschema", json.dumps(EVENT_JSON_SCHEMA).encode()
         )
         self.events_channel = self.writer.register_channel(TOPIC_EVENTS, "json", esid)
+        ft = layout.frame_topic
+        self.frame_channel = -1
+        if ft is not None:
+            fsid = self.writer.register_schema(ft.schema_name, "ros2msg", ft.ros2msg().encode())
+            self.frame_channel = self.writer.register_channel(ft.name, "cdr", fsid)
         self.packer = _TickPacker(topics, ids)
         self.sink: _ChunkSink | None = None
         if fast:
@@ -351,6 +362,8 @@ class _Recorder:
             self.writer.add_metadata(name, _metadata_strings(d))
         self.counts = {t.name: 0 for t in topics}
         self.counts[TOPIC_EVENTS] = 0
+        if ft is not None:
+            self.counts[ft.name] = 0
         self.records = 0
         self.last_tick = 0
         self.last_t_ns = 0
@@ -365,6 +378,17 @@ class _Recorder:
         data = json.dumps(d, separators=(",", ":")).encode()
         self.writer.add_message(self.events_channel, t, data, t, int(d["tick"]) & 0xFFFFFFFF)
         self.counts[TOPIC_EVENTS] += 1
+        self.dirty = True
+
+    def add_frame(self, rec: np.ndarray) -> None:
+        """One raw link frame record -> one CDR message on the frame topic."""
+        tick, t_ns = int(rec[W_TICK]), int(rec[W_TNS])
+        words = rec[HEADER_WORDS : HEADER_WORDS + 3].astype(np.int64).tolist()
+        data = bytes(int(b) & 0xFF for b in rec[HEADER_WORDS + 3 : HEADER_WORDS + 11])
+        payload = _FRAME_STRUCT.pack(_CDR_HEADER_U4, tick, t_ns, *words, data)
+        t = self.epoch_ns + t_ns
+        self.writer.add_message(self.frame_channel, t, payload, t, tick & 0xFFFFFFFF)
+        self.counts[self.layout.frame_topic.name] += 1
         self.dirty = True
 
     def writer_event(self, code: Ev, args: tuple[float, float, float, float]) -> None:
@@ -387,6 +411,9 @@ class _Recorder:
         ev_rows = np.nonzero(kind == KIND_EVENT)[0]
         for i in ev_rows:
             self.add_event(event_json(blk[i]))
+        if self.frame_channel >= 0:
+            for i in np.nonzero(kind == KIND_FRAME)[0]:
+                self.add_frame(blk[i])
         self.last_tick = int(blk[-1, W_TICK])
         self.last_t_ns = int(blk[-1, W_TNS])
         cb = self.sink._cb if self.sink is not None else None

@@ -32,8 +32,10 @@ def test_two_lockstep_logs_identical_and_every_tick_logged(tmp_path):
         assert np.array_equal(arr["tick"], np.arange(n))
         other = lb.topics[topic]
         for name in arr.dtype.names:
-            if topic == TOPIC_TIMING and name.endswith("_ns") and name not in (
-                "deadline_ns", "wake_ns", "lateness_ns"
+            if (
+                topic == TOPIC_TIMING
+                and name.endswith("_ns")
+                and name not in ("deadline_ns", "wake_ns", "lateness_ns")
             ):
                 continue  # measured execution times differ run to run by nature
             assert np.array_equal(arr[name], other[name]), (topic, name)
@@ -51,8 +53,16 @@ def test_log_info_cli(tmp_path, capsys):
     rc = main(["run", "--controller", "pid", "--duration", "0.5", "--log", str(path), "--json"])
     assert rc == 0
     s = json.loads(capsys.readouterr().out)
-    for key in ("controller", "ticks", "period_s", "max_abs_error_deg", "rms_error_deg",
-                "max_abs_torque_Nm", "overruns", "log"):
+    for key in (
+        "controller",
+        "ticks",
+        "period_s",
+        "max_abs_error_deg",
+        "rms_error_deg",
+        "max_abs_torque_Nm",
+        "overruns",
+        "log",
+    ):
         assert key in s
     assert s["log"] == str(path) and s["ticks"] == 1001
     rc = main(["log", "info", str(path), "--json"])
@@ -103,9 +113,22 @@ def _wait_for_ticks(proc, path: Path, ticks: int = 200, timeout: float = 90.0) -
 def test_sigterm_in_realtime_mode_stops_safely(tmp_path):
     path = tmp_path / "rt.mcap"
     proc = subprocess.Popen(
-        [*RTCTL, "run", "--clock", "realtime", "--duration", "60", "--log", str(path), "--json",
-         "--set", "log.flush_interval_s=0.05"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            *RTCTL,
+            "run",
+            "--clock",
+            "realtime",
+            "--duration",
+            "60",
+            "--log",
+            str(path),
+            "--json",
+            "--set",
+            "log.flush_interval_s=0.05",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     _wait_for_ticks(proc, path)
     proc.send_signal(signal.SIGTERM)
@@ -124,9 +147,20 @@ def test_sigterm_in_realtime_mode_stops_safely(tmp_path):
 def test_killed_run_leaves_readable_log(tmp_path):
     path = tmp_path / "killed.mcap"
     proc = subprocess.Popen(
-        [*RTCTL, "run", "--clock", "realtime", "--duration", "60", "--log", str(path),
-         "--set", "log.flush_interval_s=0.05"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        [
+            *RTCTL,
+            "run",
+            "--clock",
+            "realtime",
+            "--duration",
+            "60",
+            "--log",
+            str(path),
+            "--set",
+            "log.flush_interval_s=0.05",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
     )
     _wait_for_ticks(proc, path)
     os.kill(proc.pid, signal.SIGKILL)
@@ -150,3 +184,37 @@ def test_killed_run_leaves_readable_log(tmp_path):
     for arr in log.topics.values():
         # every topic has the same ticks: each record reached the file whole
         assert np.array_equal(arr["tick"], ticks)
+
+
+def test_raw_frames_reach_their_topic(tmp_path):
+    """A bridge backend's frames (here a sim backend posing as one) land on /can/frames."""
+    from hal.sim import SimHal
+    from rtctl.record import FRAME_RX, FRAME_TX
+
+    class FramedSim(SimHal):
+        link = "can"
+
+        def _read(self, sample, tick):
+            st = super()._read(sample, tick)
+            self.frame_log(tick, int(sample[1]), FRAME_RX, 0x24, bytes([1, 2, 3, 4, 5]))
+            return st
+
+        def _write(self, code, tick):
+            if tick >= 0:
+                self.frame_log(tick, tick * 500_000, FRAME_TX, 0x23, code.to_bytes(2, "little"))
+            return super()._write(code, tick)
+
+    cfg = make_config({"controller": "pid", "duration_s": 0.1})
+    hal = FramedSim({}, cfg.rig, cfg.period)
+    path = tmp_path / "f.mcap"
+    s = run(cfg, log_path=str(path), hal=hal).summary
+    log = read_log(path)
+    fr = log.topics["/can/frames"]
+    assert len(fr) == 2 * s["ticks"]
+    rx = fr[fr["direction"] == FRAME_RX]
+    tx = fr[fr["direction"] == FRAME_TX]
+    assert np.all(rx["arbitration_id"] == 0x24) and np.all(rx["dlc"] == 5)
+    assert rx["data"][0].tolist() == [1, 2, 3, 4, 5, 0, 0, 0]
+    codes = log.topics[TOPIC_COMMAND]["dac_code"]
+    assert np.array_equal(tx["data"][:, 0].astype(int) + 256 * tx["data"][:, 1].astype(int), codes)
+    assert log_info(path)["topics"]["/can/frames"]["messages"] == 2 * s["ticks"]
