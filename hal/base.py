@@ -92,6 +92,9 @@ class Hal(ABC):
         #: set by the run before open(): frame_log(tick, t_ns, direction, arbitration_id, data)
         #: hands one raw frame to the log (rtctl.record.FRAME_RX / FRAME_TX). Never blocks.
         self.frame_log: Callable[[int, int, int, int, bytes], None] | None = None
+        #: set by the run before open(): event_log(tick, rtctl.events.Ev, a0, a1, a2, a3)
+        #: reports drive state changes, link statistics and faults on /events.
+        self.event_log: Callable[..., None] | None = None
 
     # ------------------------------------------------------------------ setup (raises)
     @classmethod

@@ -16,6 +16,10 @@ work ends later than ``t_k + overrun_fraction * period`` in schedule time. Overr
   under the held torque through the skipped periods.
 - ``catch-up``: every tick runs; late ticks run back to back until the schedule is met again
   (LinuxCNC's behaviour).
+- device-paced backends (``hal.paces_loop``, e.g. a drive streaming samples): the loop does not
+  sleep; ``read()`` blocks until the device's next sample, which starts the tick. Overruns are
+  measured against the period from that sample's arrival; the device's sample counter shows any
+  sample the host missed.
 - ``fault``: like ``skip``, plus a leaky bucket (+1 per overrunning tick, -1 per good tick, never
   below 0, after OROCOS RTT); when it reaches ``fault_threshold`` the run stops with zero torque.
 
@@ -264,6 +268,7 @@ class FixedPeriodLoop:
         pend = self._pending
         theta_d_word = ctrl_off + 4
         theta_word = ctrl_off + 2
+        paced_by_device = hal.paces_loop
         bad_run = 0
         k = k_start
         end = k_start + n
@@ -272,7 +277,12 @@ class FixedPeriodLoop:
                 self._stop(k, StopReason.INTERRUPTED, FaultCode.INTERRUPTED)
                 return False
             deadline = k * P
-            wake = clock.sleep_until(deadline)
+            if paced_by_device:
+                # the device's sample is the tick: read() blocks until it arrives
+                wake = clock.now_ns()
+                deadline = wake
+            else:
+                wake = clock.sleep_until(deadline)
             t_a = perf()
             st = hal.read(sample, k)
             t_b = perf()
@@ -392,7 +402,7 @@ class FixedPeriodLoop:
             elif ctr.bucket > 0:
                 ctr.bucket -= 1
             k_next = k + 1
-            if policy != "catch-up" and done >= k_next * P:
+            if not paced_by_device and policy != "catch-up" and done >= k_next * P:
                 k_next = done // P + 1
                 skipped = k_next - k - 1
                 if skipped > 0:

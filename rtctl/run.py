@@ -165,6 +165,7 @@ def run(
         capacity,
         tick_fn=tick_fn,
     )
+    hal.event_log = loop.event
     if hal.link:
         hal.frame_log = loop.frame
     sched: SchedulingResult | None = None
