@@ -13,6 +13,7 @@ import numpy as np
 from rtctl.batch import BatchResult, record_offsets, simulate
 from rtctl.config import RunConfig
 from rtctl.controller import ControllerArrays
+from rtctl.errors import ConfigError
 from rtctl.laws.base import LawSpec, get_law
 from rtctl.record import RecordLayout
 from rtctl.rig import rig_reset
@@ -45,6 +46,26 @@ class LawInstance:
         self.ls[:] = fresh
         if self.spec.repetition_params is not None:
             self.lp[:] = self.spec.pack(self.spec.repetition_params(self.params, rep))
+
+    def save_learned(self, path: str) -> None:
+        """Write the law's learned (persistent) state to ``path``."""
+        if self.spec.save_learned is None:
+            raise ConfigError(
+                "--save-weights", path, f"a law with learned weights, not {self.spec.name}"
+            )
+        self.spec.save_learned(path, self.ls)
+
+    def load_learned(self, path: str) -> None:
+        """Replace the law's learned (persistent) state with the one saved in ``path``."""
+        if self.spec.load_learned is None or self.spec.persistent is None:
+            raise ConfigError(
+                "--load-weights", path, f"a law with learned weights, not {self.spec.name}"
+            )
+        keep = self.spec.persistent(self.params)
+        data = self.spec.load_learned(path)
+        if data.shape != self.ls[keep].shape:
+            raise ConfigError("--load-weights", path, f"a file with {self.ls[keep].size} values")
+        self.ls[keep] = data
 
     def first_repetition_params(self) -> None:
         if self.spec.repetition_params is not None:

@@ -71,6 +71,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="override any config field, e.g. --set law.pid.lam=100 (repeatable)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--load-weights", metavar="FILE", help="start from learned weights (fel)")
+    p.add_argument("--save-weights", metavar="FILE", help="save the learned weights after the run")
     g = p.add_argument_group("drive link (hal can / serial)")
     g.add_argument(
         "--interface", help="python-can interface: socketcan, slcan, virtual, udp_multicast"
@@ -188,10 +190,16 @@ def print_summary(s: dict[str, Any]) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from rtctl.assembly import LawInstance
     from rtctl.run import run
 
     cfg = config_from_args(args)
-    result = run(cfg)
+    law = LawInstance.build(cfg)
+    if args.load_weights:
+        law.load_learned(args.load_weights)
+    result = run(cfg, law=law)
+    if args.save_weights:
+        law.save_learned(args.save_weights)
     s = result.summary
     if args.json:
         print(json.dumps(s))

@@ -58,6 +58,10 @@ class LawSpec:
     # params -> the slice of state kept across repetitions of the move (None: nothing kept)
     persistent: Callable[[Any], slice] | None = None
     repetition_params: Callable[[Any, int], Any] | None = None  # params for repetition k (0-based)
+    # learned state files (plain .npz, no pickle): save_learned(path, state) writes the
+    # persistent part; load_learned(path) returns it (to assign to state[persistent(params)])
+    save_learned: Callable[[Any, np.ndarray], None] | None = None
+    load_learned: Callable[[Any], np.ndarray] | None = None
 
     @property
     def n_out(self) -> int:

@@ -309,18 +309,6 @@ def step(params: np.ndarray, state: np.ndarray, inp: np.ndarray, out: np.ndarray
     out[11] = cl
 
 
-SPEC = LawSpec(
-    name="fel",
-    params_type=FelParams,
-    step=step,
-    pack=pack,
-    init_state=init_state,
-    signals=SIGNALS,
-    default_step_s=0.006,
-    persistent=persistent,
-    repetition_params=repetition_params,
-)
-
 # ------------------------------------------------------------------ weight files
 _KEYS = ("format", "w", "dw")
 _FORMAT = 1
@@ -372,3 +360,18 @@ def load_weights(path: str | Path) -> np.ndarray:
         if not np.all(np.isfinite(a)):
             raise RtctlError(f"{path}: {name} contains non-finite values")
     return np.concatenate([w, dw])
+
+
+SPEC = LawSpec(
+    name="fel",
+    params_type=FelParams,
+    step=step,
+    pack=pack,
+    init_state=init_state,
+    signals=SIGNALS,
+    default_step_s=0.006,
+    persistent=persistent,
+    repetition_params=repetition_params,
+    save_learned=save_weights,
+    load_learned=load_weights,
+)
