@@ -82,8 +82,11 @@ def make_hal(cfg: RunConfig) -> Hal:
 
 
 def make_clock(cfg: RunConfig) -> LockstepClock | RealtimeClock:
+    """The configured clock. The realtime spin window is capped at half the period, so the loop
+    always sleeps part of every period (a SCHED_FIFO task spinning 100 % is throttled by the
+    kernel's RT bandwidth limit, ~50 ms stalls once a second)."""
     if cfg.loop.clock == "realtime":
-        return RealtimeClock(spin_ns=int(cfg.loop.spin_us * 1e3))
+        return RealtimeClock(spin_ns=min(int(cfg.loop.spin_us * 1e3), cfg.period_ns // 2))
     return LockstepClock()
 
 
