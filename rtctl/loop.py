@@ -35,16 +35,17 @@ stop the run; in every case the loop writes zero torque, then ``disable()`` does
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from hal.base import N_SAMPLE, SMP_CLIPPED, SMP_COS, SMP_SEQ, SMP_SIN, SMP_T_NS, Hal, Status
 from rtctl.config import LoopConfig
 from rtctl.controller import FLAG_NONFINITE, FLAG_SATURATED, control_tick
 from rtctl.events import Ev, FaultCode, PolicyAction, StopReason
-from rtctl.laws.base import N_INPUTS
+from rtctl.laws.base import IN_THETA, IN_THETA_D, N_INPUTS
 from rtctl.record import (
     KIND_EVENT,
     KIND_FRAME,
@@ -102,28 +103,106 @@ class NullSink:
         return True
 
 
-@dataclass
+# rows of LoopStats.ints (int64, ns) and LoopStats.floats
+ST_TICK, ST_LATENESS, ST_READ, ST_COMPUTE, ST_WRITE, ST_LOG, ST_WORK = range(7)
+SF_ERROR, SF_TORQUE = range(2)
+
+
 class LoopStats:
-    """Per-tick measurements of a run, preallocated for ``capacity`` ticks."""
+    """Per-tick measurements of a run, preallocated for ``capacity`` ticks.
 
-    capacity: int
-    n: int = 0
-    tick: np.ndarray = field(init=False)
-    lateness: np.ndarray = field(init=False)
-    read: np.ndarray = field(init=False)
-    compute: np.ndarray = field(init=False)
-    write: np.ndarray = field(init=False)
-    log: np.ndarray = field(init=False)
-    work: np.ndarray = field(init=False)
-    error: np.ndarray = field(init=False)  # rad, theta_d - theta (true if known, else measured)
-    torque: np.ndarray = field(init=False)  # N·m commanded
+    ``ints`` rows (ns): tick, lateness, read, compute, write, log, work; ``floats`` rows: the
+    tracking error theta_d - theta (rad; true angle when the backend knows it, else measured)
+    and the commanded torque (N·m). Row views are exposed by name.
+    """
 
-    def __post_init__(self) -> None:
-        c = self.capacity
-        for name in ("tick", "lateness", "read", "compute", "write", "log", "work"):
-            setattr(self, name, np.zeros(c, np.int64))
-        self.error = np.zeros(c)
-        self.torque = np.zeros(c)
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.n = 0
+        self.ints = np.zeros((7, capacity), np.int64)
+        self.floats = np.zeros((2, capacity))
+
+    tick = property(lambda self: self.ints[ST_TICK])
+    lateness = property(lambda self: self.ints[ST_LATENESS])
+    read = property(lambda self: self.ints[ST_READ])
+    compute = property(lambda self: self.ints[ST_COMPUTE])
+    write = property(lambda self: self.ints[ST_WRITE])
+    log = property(lambda self: self.ints[ST_LOG])
+    work = property(lambda self: self.ints[ST_WORK])
+    error = property(lambda self: self.floats[SF_ERROR])
+    torque = property(lambda self: self.floats[SF_TORQUE])
+
+
+@njit(cache=True)
+def assemble_tick(
+    rec: np.ndarray,
+    ints: np.ndarray,
+    floats: np.ndarray,
+    i: int,
+    sample: np.ndarray,
+    truth: np.ndarray,
+    offs: np.ndarray,
+    k: int,
+    st: int,
+    code: int,
+    torque: float,
+    flag: int,
+    wst: int,
+    deadline: int,
+    wake: int,
+    t_a: int,
+    t_b: int,
+    t_c: int,
+    t_d: int,
+    last_log: int,
+) -> None:
+    """Fill tick k's record (all but the controller's part) and its row of statistics.
+
+    offs = [sample, command, plant (-1 if none), timing, theta_d word, theta word] offsets.
+    Compiled so the per-tick bookkeeping costs one call instead of ~40 Python stores.
+    """
+    so = offs[0]
+    co = offs[1]
+    po = offs[2]
+    to = offs[3]
+    rec[W_KIND] = KIND_TICK
+    rec[W_TICK] = k
+    rec[W_TNS] = sample[SMP_T_NS]
+    rec[so] = sample[SMP_SEQ]
+    rec[so + 1] = sample[SMP_T_NS]
+    rec[so + 2] = sample[SMP_SIN]
+    rec[so + 3] = sample[SMP_COS]
+    rec[so + 4] = sample[SMP_CLIPPED]
+    rec[so + 5] = st
+    rec[co] = code
+    rec[co + 1] = torque
+    rec[co + 2] = flag
+    rec[co + 3] = wst
+    if po >= 0:
+        rec[po] = truth[0]
+        rec[po + 1] = truth[1]
+        rec[po + 2] = truth[2]
+    rec[to] = deadline
+    rec[to + 1] = wake
+    rec[to + 2] = wake - deadline
+    rec[to + 3] = t_b - t_a
+    rec[to + 4] = t_c - t_b
+    rec[to + 5] = t_d - t_c
+    rec[to + 6] = last_log
+    rec[to + 7] = t_d - t_a
+    if i < ints.shape[1]:
+        ints[ST_TICK, i] = k
+        ints[ST_LATENESS, i] = wake - deadline
+        ints[ST_READ, i] = t_b - t_a
+        ints[ST_COMPUTE, i] = t_c - t_b
+        ints[ST_WRITE, i] = t_d - t_c
+        ints[ST_LOG, i] = last_log
+        ints[ST_WORK, i] = t_d - t_a
+        if po >= 0:
+            floats[SF_ERROR, i] = rec[offs[4]] - truth[0]
+        else:
+            floats[SF_ERROR, i] = rec[offs[4]] - rec[offs[5]]
+        floats[SF_TORQUE, i] = torque
 
 
 @dataclass
@@ -184,6 +263,29 @@ class FixedPeriodLoop:
         self._warn_next_ns = 0
         self._pending = {"overruns": 0, "missed": 0, "worst": 0, "sat": 0, "clip": 0, "drop": 0}
         self.last_code = hal.zero_code
+        # compile the bookkeeping before the first tick (scratch arrays, same argument types)
+        assemble_tick(
+            np.zeros(layout.width),
+            np.zeros((7, 1), np.int64),
+            np.zeros((2, 1)),
+            0,
+            self.sample,
+            np.zeros(3),
+            np.zeros(6, np.int64),
+            0,
+            0,
+            0,
+            0.0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
 
     # ------------------------------------------------------------------ events
     def event(
@@ -256,7 +358,12 @@ class FixedPeriodLoop:
         ctrl_off = layout.ctrl_offset
         n_out = layout.topic(TOPIC_CTRL).width - N_INPUTS
         so, co, po, to = self._so, self._co, self._po, self._to
-        truth = hal.truth
+        truth = hal.truth if hal.truth is not None else np.zeros(3)
+        offs = np.array(
+            [so, co, po, to, ctrl_off + IN_THETA_D, ctrl_off + IN_THETA], dtype=np.int64
+        )
+        s_ints = stats.ints
+        s_floats = stats.floats
         P = self.period_ns
         limit_ns = int(cfg.overrun_fraction * P)
         policy = cfg.policy
@@ -266,8 +373,6 @@ class FixedPeriodLoop:
         OK = Status.OK
         FAULT = Status.FAULT
         pend = self._pending
-        theta_d_word = ctrl_off + 4
-        theta_word = ctrl_off + 2
         paced_by_device = hal.paces_loop
         bad_run = 0
         k = k_start
@@ -319,49 +424,33 @@ class FixedPeriodLoop:
                 t_c = t_b
                 wst = st
                 t_d = t_b
-            rec[W_KIND] = KIND_TICK
-            rec[W_TICK] = k
-            rec[W_TNS] = sample[SMP_T_NS]
-            rec[so] = sample[SMP_SEQ]
-            rec[so + 1] = sample[SMP_T_NS]
-            rec[so + 2] = sample[SMP_SIN]
-            rec[so + 3] = sample[SMP_COS]
-            rec[so + 4] = sample[SMP_CLIPPED]
-            rec[so + 5] = st
-            rec[co] = code
-            rec[co + 1] = torque
-            rec[co + 2] = flag
-            rec[co + 3] = wst
-            if po >= 0:
-                rec[po] = truth[0]
-                rec[po + 1] = truth[1]
-                rec[po + 2] = truth[2]
+            assemble_tick(
+                rec,
+                s_ints,
+                s_floats,
+                stats.n,
+                sample,
+                truth,
+                offs,
+                k,
+                int(st),
+                code,
+                torque,
+                flag,
+                int(wst),
+                deadline,
+                wake,
+                t_a,
+                t_b,
+                t_c,
+                t_d,
+                self._last_log_ns,
+            )
+            if stats.n < stats.capacity:
+                stats.n += 1
             if sample[SMP_CLIPPED]:
                 ctr.clipped += 1
                 pend["clip"] += 1
-            rec[to] = deadline
-            rec[to + 1] = wake
-            rec[to + 2] = wake - deadline
-            rec[to + 3] = t_b - t_a
-            rec[to + 4] = t_c - t_b
-            rec[to + 5] = t_d - t_c
-            rec[to + 6] = self._last_log_ns
-            rec[to + 7] = t_d - t_a
-            i = stats.n
-            if i < stats.capacity:
-                stats.tick[i] = k
-                stats.lateness[i] = wake - deadline
-                stats.read[i] = t_b - t_a
-                stats.compute[i] = t_c - t_b
-                stats.write[i] = t_d - t_c
-                stats.log[i] = self._last_log_ns
-                stats.work[i] = t_d - t_a
-                if po >= 0:
-                    stats.error[i] = rec[theta_d_word] - truth[0]
-                else:
-                    stats.error[i] = rec[theta_d_word] - rec[theta_word]
-                stats.torque[i] = torque
-                stats.n = i + 1
             if not sink.push(rec):
                 ctr.dropped += 1
                 pend["drop"] += 1
