@@ -18,7 +18,17 @@ import numpy as np
 
 from hal.base import SMP_CLIPPED, SMP_COS, SMP_SEQ, SMP_SIN, SMP_T_NS, Clock, Hal, Status
 from rtctl.errors import ConfigError
-from rtctl.rig import RS_OMEGA, RS_THETA, RS_TORQUE, rig_read, rig_reset, rig_write
+from rtctl.rig import (
+    RS_CLIPS,
+    RS_LIMITED,
+    RS_OMEGA,
+    RS_THETA,
+    RS_TICK,
+    RS_TORQUE,
+    rig_read,
+    rig_reset,
+    rig_write,
+)
 
 
 class SimHal(Hal):
@@ -64,7 +74,7 @@ class SimHal(Hal):
 
     def _write(self, code: int, tick: int) -> Status:
         if tick < 0:  # out-of-band zero from disable(): applies from the last sampled tick
-            tick = int(self._gs[2])
+            tick = int(self._gs[RS_TICK])
         rig_write(self._gp, self._gs, tick, code)
         t = self.truth
         gs = self._gs
@@ -75,6 +85,7 @@ class SimHal(Hal):
 
     def stats(self) -> dict[str, int]:
         out = super().stats()
-        out["adc_clipped"] = int(self._gs[5]) if hasattr(self, "_gs") else 0
-        out["amplifier_limited"] = int(self._gs[6]) if hasattr(self, "_gs") else 0
+        if hasattr(self, "_gs"):
+            out["adc_clipped"] = int(self._gs[RS_CLIPS])
+            out["amplifier_limited"] = int(self._gs[RS_LIMITED])
         return out
