@@ -70,7 +70,10 @@ S_UNWRAP = 2  # unwrapped electrical angle, rad
 S_THETA = 3  # measured mechanical angle, rad
 S_THETA_HAT = 4  # observer angle, rad
 S_OMEGA = 5  # velocity estimate, rad/s
-N_DEC_STATE = 6
+S_DT = 6  # dt the observer gains below were computed for, s (0 = none yet)
+S_ALPHA = 7  # observer gain alpha for S_DT
+S_BETA = 8  # observer gain beta for S_DT
+N_DEC_STATE = 9
 
 # ---- DAC parameter layout
 A_BITS = 0
@@ -253,9 +256,13 @@ def resolver_decode(
         s[S_OMEGA] = (theta - theta_prev) / dt
         s[S_THETA_HAT] = theta
         return
-    rho = math.exp(-p[D_BW] * dt)
-    alpha = 1.0 - rho * rho
-    beta = (1.0 - rho) * (1.0 - rho)
+    if dt != s[S_DT]:  # the gains depend only on dt: recompute when the step changes
+        rho = math.exp(-p[D_BW] * dt)
+        s[S_DT] = dt
+        s[S_ALPHA] = 1.0 - rho * rho
+        s[S_BETA] = (1.0 - rho) * (1.0 - rho)
+    alpha = s[S_ALPHA]
+    beta = s[S_BETA]
     pred = s[S_THETA_HAT] + dt * s[S_OMEGA]
     r = theta - pred
     s[S_THETA_HAT] = pred + alpha * r

@@ -211,3 +211,24 @@ def test_skipped_ticks_hold_torque_in_plant():
     th = r[:, res.layout.offset(TOPIC_PLANT, "theta")]
     thd = r[:, res.layout.offset(TOPIC_CTRL, "theta_d")]
     assert np.max(np.abs(th - thd)) < math.radians(0.1)
+
+
+class DivergingPlantHal(SimHal):
+    """A rig whose simulated state turns NaN at tick 30 (a diverging plant model)."""
+
+    def _read(self, sample, tick):
+        if tick == 30:
+            self._gs[0] = np.nan
+        return super()._read(sample, tick)
+
+
+def test_nan_from_plant_faults_to_zero_torque():
+    cfg = make_config({"controller": "pid", "duration_s": 1.0})
+    hal = DivergingPlantHal({}, cfg.rig, cfg.period)
+    res, sink = run_mem(cfg, hal=hal)
+    s = res.summary
+    assert s["stop_reason"] == "fault" and s["fault"] == "nonfinite_plant"
+    assert s["ticks"] == 31
+    faults = [e for e in sink.events() if int(e[3]) == Ev.FAULT]
+    assert int(faults[-1][4]) == FaultCode.NONFINITE_PLANT
+    assert hal.state.name == "CLOSED"
