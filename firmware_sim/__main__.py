@@ -5,6 +5,8 @@ Examples::
     python -m firmware_sim --transport can --interface udp_multicast --channel ff11::7:1
     python -m firmware_sim --transport serial --port /dev/pts/5 --baud 921600
     python -m firmware_sim --transport can --interface socketcan --channel can0
+    python -m firmware_sim --transport serial-pty     # makes a pty, prints its path on stdout
+    python -m firmware_sim --transport slcan-pty      # an slcan (LAWICEL) adapter on a pty
 
 The drive ticks at absolute deadlines ``t0 + k * period`` (sleep until ~150 µs before, then spin
 on perf_counter_ns: see docs/protocol.md and the platform notes). Before each tick it handles
@@ -20,12 +22,14 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import signal
 import sys
 import time
 
 from firmware_sim.drive import Drive, DriveConfig
-from firmware_sim.transport import Transport, open_transport
+from firmware_sim.slcan import SlcanTransport
+from hal.transport import FdSerialTransport, Transport, open_pty, open_transport
 from rtctl.errors import RtctlError
 
 SPIN_NS = 150_000  # ns before a deadline at which sleeping stops and spinning starts
@@ -33,7 +37,12 @@ SPIN_NS = 150_000  # ns before a deadline at which sleeping stops and spinning s
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m firmware_sim", description=__doc__.split("\n")[0])
-    p.add_argument("--transport", choices=("can", "serial"), required=True)
+    p.add_argument(
+        "--transport",
+        choices=("can", "serial", "serial-pty", "slcan-pty"),
+        required=True,
+        help="serial-pty / slcan-pty: create a pty, print its path on stdout, serve on it",
+    )
     p.add_argument("--interface", default="udp_multicast", help="python-can interface (can)")
     p.add_argument("--channel", help="python-can channel; udp_multicast: an ff11:… group")
     p.add_argument("--bitrate", type=int, help="CAN bit rate, bit/s (interfaces that take one)")
@@ -123,7 +132,15 @@ def main(argv: list[str] | None = None) -> int:
             heartbeat_every=args.heartbeat_every,
         )
         drive = Drive(config)
-        if args.transport == "can":
+        pty_slave = -1
+        if args.transport in ("serial-pty", "slcan-pty"):
+            master, pty_slave, path = open_pty()
+            if args.transport == "serial-pty":
+                transport: Transport = FdSerialTransport(master)
+            else:
+                transport = SlcanTransport(master)
+            print(path, flush=True)
+        elif args.transport == "can":
             if not args.channel:
                 raise RtctlError("--channel is required with --transport can")
             options = {"interface": args.interface, "channel": args.channel}
@@ -131,16 +148,21 @@ def main(argv: list[str] | None = None) -> int:
                 options["port"] = args.udp_port
             elif args.bitrate:
                 options["bitrate"] = args.bitrate
+            transport = open_transport(args.transport, **options)
         else:
             if not args.port:
                 raise RtctlError("--port is required with --transport serial")
             options = {"port": args.port, "baudrate": args.baud}
-        transport = open_transport(args.transport, **options)
+            transport = open_transport(args.transport, **options)
     except RtctlError as err:
         print(f"firmware_sim: {err}", file=sys.stderr)
         return 2
-    with transport:
-        loop = serve(drive, transport, args.duration, args.max_catch_up)
+    try:
+        with transport:
+            loop = serve(drive, transport, args.duration, args.max_catch_up)
+    finally:
+        if pty_slave >= 0:
+            os.close(pty_slave)
     report = {
         "loop": loop,
         "drive": {

@@ -1,17 +1,25 @@
-"""Transports for firmware_sim: the same Frames over python-can or a serial byte stream.
+"""Transports: the same Frames over python-can or a serial byte stream.
 
-A transport moves :class:`hal.protocol.Frame` objects and nothing else; the Drive never sees
-python-can or pyserial. Lifecycle after python-can's BusABC: the constructor validates and
-opens (raising :class:`rtctl.errors.HalInitError` ``from`` the driver's error, and a transport
-whose constructor failed is never open); ``close()`` is safe to call twice; transports are
-context managers. In the per-tick path ``recv()`` and ``send()`` never raise: driver errors are
-counted in ``stats`` and the tick goes on (the host's watchdog and the drive's see the gap).
+This is the boundary with the wire, shared by the host bridge (hal.bridge) and firmware_sim: one
+code path on both ends. A transport moves :class:`hal.protocol.Frame` objects and nothing else;
+the Drive and the bridge logic never see python-can or pyserial. Lifecycle after python-can's
+BusABC: the constructor validates and opens (raising :class:`rtctl.errors.HalInitError` ``from``
+the driver's error, and a transport whose constructor failed is never open); ``close()`` is safe
+to call twice; transports are context managers. In the per-tick path ``recv()`` and ``send()``
+never raise: driver errors are counted in ``stats`` and the tick goes on (the host's watchdog
+and the drive's see the gap).
 
 CAN via python-can: any interface name python-can knows (``socketcan`` on a real rig,
 ``virtual`` in one process, ``udp_multicast`` between processes). For ``udp_multicast`` the
 channel must be an IPv6 *interface-local* group ``ff11:…`` and the hop limit is fixed at 0, so
 the traffic never leaves the machine; python-can's default group (``ff15:…``, site-local) and
-IPv4 groups are refused. Extended, remote and error frames are dropped and counted.
+IPv4 groups are refused. Extended, remote and error frames are dropped and counted. For
+``slcan`` (a LAWICEL adapter on a serial port or pty) the serial read timeout defaults to 100 µs
+and the post-open sleep to 0: python-can's defaults (1 ms, 2 s) cap a 2 kHz loop at ~700 Hz.
+
+``recv(timeout_s)`` blocks up to ``timeout_s`` seconds for the first frame, then drains what
+else has arrived without waiting (the bridge's drive-paced read and firmware_sim's lockstep
+helpers use it); ``recv()`` never waits.
 
 Serial via pyserial (a device, a pty path, or a pyserial URL such as ``loop://``): frames are
 COBS-framed by :mod:`hal.framing`; the port is opened non-blocking (``timeout=0``).
@@ -20,6 +28,9 @@ COBS-framed by :mod:`hal.framing`; the port is opened non-blocking (``timeout=0`
 from __future__ import annotations
 
 import ipaddress
+import os
+import select
+import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from types import TracebackType
@@ -54,12 +65,15 @@ class Transport(ABC):
     def is_open(self) -> bool:
         return self._open
 
-    def recv(self) -> list[Frame]:
-        """Frames received since the last call, oldest first. Never raises."""
+    def recv(self, timeout_s: float = 0.0) -> list[Frame]:
+        """Frames received since the last call, oldest first. Never raises.
+
+        With ``timeout_s`` > 0, waits up to that many seconds for the first frame.
+        """
         if not self._open:
             return []
         try:
-            frames = self._recv()
+            frames = self._recv(timeout_s)
         except Exception:  # noqa: BLE001 - the tick path must not raise; counted
             self.stats.recv_errors += 1
             return []
@@ -97,7 +111,7 @@ class Transport(ABC):
         self.close()
 
     @abstractmethod
-    def _recv(self) -> list[Frame]: ...
+    def _recv(self, timeout_s: float) -> list[Frame]: ...
 
     @abstractmethod
     def _send(self, frames: list[Frame]) -> int: ...
@@ -142,6 +156,9 @@ class CanTransport(Transport):
             opts.update(port=port, hop_limit=0, fd=False)
         elif bitrate is not None:
             opts["bitrate"] = bitrate
+        if interface == "slcan":
+            opts.setdefault("timeout", 1e-4)
+            opts.setdefault("sleep_after_open", 0.0)
         try:
             import can
         except ImportError as err:
@@ -155,17 +172,23 @@ class CanTransport(Transport):
             ) from err
         self._open = True
 
-    def _recv(self) -> list[Frame]:
+    def _recv(self, timeout_s: float) -> list[Frame]:
         out: list[Frame] = []
         bus = self._bus
+        wait = timeout_s
+        deadline = time.perf_counter() + timeout_s
         for _ in range(MAX_RECV_PER_CALL):
-            msg = bus.recv(timeout=0.0)
+            msg = bus.recv(timeout=wait if wait > 0 else 0.0)
             if msg is None:
-                break
+                if out or wait <= 0:
+                    break
+                wait = deadline - time.perf_counter()  # some drivers return early
+                continue
             if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd:
                 self.stats.dropped += 1
                 continue
             out.append(Frame(msg.arbitration_id, bytes(msg.data)))
+            wait = 0.0
         return out
 
     def _send(self, frames: list[Frame]) -> int:
@@ -200,13 +223,35 @@ class SerialTransport(Transport):
         except Exception as err:
             raise HalInitError(f"cannot open serial port {port!r}: {err}") from err
         self.decoder = FrameDecoder()
+        try:
+            self._fd: int | None = self._port.fileno()
+        except Exception:  # noqa: BLE001 - URLs such as loop:// have no descriptor
+            self._fd = None
         self._open = True
 
-    def _recv(self) -> list[Frame]:
-        n = self._port.in_waiting
-        if not n:
+    def _recv(self, timeout_s: float) -> list[Frame]:
+        port = self._port
+        n = port.in_waiting
+        if n:
+            frames = self.decoder.feed(port.read(n))
+            if frames or timeout_s <= 0:
+                return frames
+        elif timeout_s <= 0:
             return []
-        return self.decoder.feed(self._port.read(n))
+        deadline = time.perf_counter() + timeout_s
+        while True:  # wait for a whole frame (it may arrive in several pieces)
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                return []
+            if self._fd is not None:
+                select.select([self._fd], [], [], left)
+            else:  # a pyserial URL without a file descriptor (loop://)
+                time.sleep(min(left, 1e-4))
+            n = port.in_waiting
+            if n:
+                frames = self.decoder.feed(port.read(n))
+                if frames:
+                    return frames
 
     def _send(self, frames: list[Frame]) -> int:
         data = b"".join(encode_frame(f) for f in frames)
@@ -218,6 +263,82 @@ class SerialTransport(Transport):
 
     def _close(self) -> None:
         self._port.close()
+
+
+class FdSerialTransport(Transport):
+    """COBS-framed frames over a raw file descriptor, e.g. the master side of a pty.
+
+    firmware_sim uses it to play the device end of a pty whose slave path the host opens with
+    pyserial. The descriptor is set non-blocking; ``close()`` closes it unless ``own_fd=False``.
+    """
+
+    def __init__(self, fd: int, *, own_fd: bool = True) -> None:
+        super().__init__()
+        os.set_blocking(fd, False)
+        self._fd = fd
+        self._own = own_fd
+        self.decoder = FrameDecoder()
+        self._open = True
+
+    def _read_all(self) -> bytes:
+        chunks = []
+        while True:
+            try:
+                b = os.read(self._fd, 4096)
+            except BlockingIOError:
+                break
+            except OSError:  # EIO: the pty's slave side is not open (yet / any more)
+                break
+            if not b:
+                break
+            chunks.append(b)
+            if len(b) < 4096:
+                break
+        return b"".join(chunks)
+
+    def _recv(self, timeout_s: float) -> list[Frame]:
+        frames = self.decoder.feed(self._read_all())
+        if frames or timeout_s <= 0:
+            return frames
+        deadline = time.perf_counter() + timeout_s
+        while True:
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                return []
+            r, _, _ = select.select([self._fd], [], [], left)
+            data = self._read_all()
+            if data:
+                frames = self.decoder.feed(data)
+                if frames:
+                    return frames
+            elif r:  # readable but nothing read: EIO while the slave is closed
+                time.sleep(min(left, 1e-3))
+
+    def _send(self, frames: list[Frame]) -> int:
+        data = b"".join(encode_frame(f) for f in frames)
+        try:
+            written = os.write(self._fd, data)
+        except (BlockingIOError, OSError):
+            return 0
+        return len(frames) if written == len(data) else 0
+
+    def _close(self) -> None:
+        if self._own:
+            os.close(self._fd)
+
+
+def open_pty() -> tuple[int, int, str]:
+    """A pty pair in raw mode: (master fd, slave fd, slave path).
+
+    The slave is put in raw mode at once (no echo, no CR/LF translation) so that bytes written
+    before a host opens it are not mangled or echoed; keep the slave fd open while serving so
+    the master does not see EIO between host sessions.
+    """
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    return master, slave, os.ttyname(slave)
 
 
 def open_transport(kind: str, **options: Any) -> Transport:

@@ -1,4 +1,4 @@
-"""firmware_sim.transport and the CLI: virtual CAN in-process, serial over a pty, lockstep."""
+"""hal.transport and the firmware_sim CLI: virtual CAN in-process, serial over a pty, lockstep."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ import uuid
 import pytest
 
 from firmware_sim.drive import Drive, DriveConfig
-from firmware_sim.transport import CanTransport, SerialTransport, check_multicast_group
 from hal.framing import FrameDecoder, encode_frame
 from hal.protocol import (
     ControlCmd,
@@ -22,6 +21,7 @@ from hal.protocol import (
     make_torque_command,
     parse,
 )
+from hal.transport import CanTransport, SerialTransport, check_multicast_group
 from rtctl.errors import ConfigError, HalInitError
 
 P = 500_000

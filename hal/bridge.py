@@ -1,0 +1,558 @@
+"""Bridge backends: the HAL over a drive link (hal.protocol frames on a hal.transport).
+
+:class:`BridgeHal` holds everything the CAN and serial backends share; ``hal.can_bridge`` and
+``hal.serial_bridge`` only choose and validate their transport.
+
+Lifecycle (hal.base)::
+
+    validate_options   no I/O: every option checked, ConfigError naming ``hal.<field>``
+    open(clock)        open the transport, wait for the drive's HEARTBEAT (open_timeout_s),
+                       report its state on /events (Ev.DRIVE_STATE)
+    enable()           refuse a drive in FAULT (clearing is explicit: ``rtctl drive clear-fault``);
+                       send ENABLE, wait for a HEARTBEAT saying ENABLED (enable_timeout_s), then
+                       feed the drive's watchdog with one zero-torque command
+    read / write       the per-tick path (below), never raises
+    disable()          zero torque (tick -1), then DISABLE
+    close()            LINK_STATS on /events, transport closed (idempotent)
+
+Pacing (option ``pace``):
+
+- ``"drive"`` (default, ``paces_loop``): ros2_control's "blocking read". ``read()`` blocks until
+  the next RESOLVER_SAMPLE arrives (at most ``read_timeout_s``, then NO_DATA) and that sample
+  starts the tick, so the loop runs on the drive's clock and the command goes out as soon as it
+  is computed. If several samples queued up (the host fell behind), the newest is used and the
+  others are counted as ``skipped``.
+- ``"host"``: the loop sleeps to its own deadlines; ``read()`` takes the newest sample received
+  since the previous tick, or NO_DATA. Use it when the drive does not stream samples at the loop
+  rate, or to study the two clocks beating against each other.
+
+Samples. ``seq`` is the drive's 16-bit counter unwrapped to int64 (serial-number arithmetic:
+a jump back is ``late`` and dropped, an equal counter ``duplicated``, a forward gap ``lost``;
+a jump outside ±RESYNC_WINDOW re-anchors the stream and counts a ``resync``). ``t_ns`` is the
+sample's time on the run's clock: with ``timestamps = "drive"`` (default) the drive's grid
+``t_first + (seq - seq_first) * period`` anchored at the first sample the loop reads — jitter-free,
+so the controller's ``dt`` is the true sample spacing, and the same under the lockstep clock;
+with ``"receive"`` the host receive time ``clock.now_ns()`` (jitter included; under a virtual
+clock, which does not advance in a device-paced loop, the drive grid is used anyway). Every
+frame's receive time is in the frame log regardless. Clipped channels are codes 0 or 4095.
+
+Faults. A HEARTBEAT in FAULT, an EMERGENCY with a fault, or the drive leaving ENABLED while the
+host has it enabled → Ev.DRIVE_STATE / Ev.FAULT(FaultCode.DRIVE_FAULT, DriveFault) on /events
+and every later read()/write() returns Status.FAULT (the loop stops with zero torque). No valid
+drive frame for ``link_timeout_s`` → Ev.FAULT(FaultCode.LINK_LOST) and Status.FAULT. A send that
+fails (bus error, full buffer) → Status.ERROR, counted. Link statistics go to /events as
+Ev.LINK_STATS (lost, duplicated, late, crc errors; totals) at most every ``stats_interval_s`` of
+loop ticks, and at close; :meth:`stats` has every counter (the run summary's ``hal_stats``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import numpy as np
+
+from hal.base import (
+    SMP_CLIPPED,
+    SMP_COS,
+    SMP_SEQ,
+    SMP_SIN,
+    SMP_T_NS,
+    Clock,
+    Hal,
+    State,
+    Status,
+)
+from hal.protocol import (
+    CODE_BITS,
+    CODE_MAX,
+    NODE_MAX,
+    NODE_MIN,
+    SEQ_MASK,
+    Control,
+    ControlCmd,
+    DriveFault,
+    DriveState,
+    Emergency,
+    Frame,
+    Heartbeat,
+    Reject,
+    RejectReason,
+    ResolverSample,
+    TorqueCommand,
+    make_control,
+    make_torque_command,
+    parse,
+    seq_delta,
+)
+from hal.transport import Transport
+from rtctl.errors import ConfigError, HalInitError, HalOperationError, HalTimeoutError
+from rtctl.events import Ev, FaultCode
+from rtctl.record import FRAME_RX, FRAME_TX
+
+RESYNC_WINDOW = 1024  # samples: a counter jump beyond ± this is a new stream (drive restarted)
+PACES = ("drive", "host")
+TIMESTAMPS = ("drive", "receive")
+_UNKNOWN = (RejectReason.UNKNOWN_CMD, RejectReason.BAD_ID, RejectReason.BAD_NODE)
+
+#: options every bridge backend takes, with their defaults (units in the names)
+COMMON_DEFAULTS: dict[str, Any] = {
+    "node": 1,  # the drive's node id, 1..62
+    "host": 62,  # this host's node id in command payloads, 1..62
+    "pace": "drive",  # who paces the loop: "drive" (blocking read) or "host"
+    "timestamps": "drive",  # sample t_ns: "drive" grid or host "receive" time
+    "open_timeout_s": 2.0,  # s to wait for the drive's heartbeat in open()
+    "enable_timeout_s": 0.5,  # s to wait for the ENABLED heartbeat in enable()
+    "read_timeout_s": 0.0,  # s a drive-paced read blocks; 0 = 2 periods
+    "link_timeout_s": 0.05,  # s without any valid drive frame before the link is lost
+    "stats_interval_s": 1.0,  # s of loop ticks between LINK_STATS events
+}
+
+
+def _int_opt(out: dict[str, Any], key: str, lo: int, hi: int, what: str = "") -> None:
+    v = out[key]
+    if not (type(v) is int and lo <= v <= hi):
+        raise ConfigError(f"hal.{key}", v, what or f"an integer {lo}..{hi}")
+
+
+def _float_opt(out: dict[str, Any], key: str, lo: float, hi: float, unit: str = "s") -> None:
+    v = out[key]
+    if (
+        isinstance(v, bool)
+        or not isinstance(v, int | float)
+        or not (math.isfinite(v) and lo <= v <= hi)
+    ):
+        raise ConfigError(f"hal.{key}", v, f"a number in [{lo:g}, {hi:g}] {unit}")
+    out[key] = float(v)
+
+
+class BridgeHal(Hal):
+    """Shared logic of the drive-link backends. Subclasses define the link options/transport."""
+
+    has_truth: ClassVar[bool] = False
+    can_reset: ClassVar[bool] = False
+    paces_loop: ClassVar[bool] = True  # per instance: True for pace "drive"
+    #: the subclass's own options and their defaults
+    LINK_DEFAULTS: ClassVar[dict[str, Any]] = {}
+
+    def __init__(
+        self,
+        options: dict[str, Any],
+        rig: Any,
+        period_s: float,
+        *,
+        transport_wrapper: Callable[[Transport], Transport] | None = None,
+    ) -> None:
+        super().__init__(options, rig, period_s)
+        if rig.dac.bits != CODE_BITS:
+            raise ConfigError("rig.dac.bits", rig.dac.bits, f"{CODE_BITS} (the drive protocol)")
+        if rig.resolver.adc_bits != CODE_BITS:
+            raise ConfigError(
+                "rig.resolver.adc_bits", rig.resolver.adc_bits, f"{CODE_BITS} (the drive protocol)"
+            )
+        o = self.options
+        self.paces_loop = o["pace"] == "drive"  # type: ignore[misc]
+        self._wrap = transport_wrapper
+        self._node: int = o["node"]
+        self._host: int = o["host"]
+        self._period_ns = int(round(period_s * 1e9))
+        rt = o["read_timeout_s"] or 2.0 * period_s
+        self._read_timeout_s = rt
+        self._link_timeout_ns = int(o["link_timeout_s"] * 1e9)
+        self._stats_every = max(1, int(round(o["stats_interval_s"] / period_s)))
+        self._tr: Transport | None = None
+        self._clock: Clock | None = None
+        self._reset_link_state()
+
+    # ------------------------------------------------------------------ options (no I/O)
+    @classmethod
+    def validate_options(cls, options: dict[str, Any]) -> dict[str, Any]:
+        defaults = {**COMMON_DEFAULTS, **cls.LINK_DEFAULTS}
+        for key in options:
+            if key not in defaults:
+                raise ConfigError(
+                    f"hal.{key}",
+                    options[key],
+                    f"an option of the {cls.name!r} backend: " + ", ".join(sorted(defaults)),
+                )
+        out = {**defaults, **options}
+        _int_opt(out, "node", NODE_MIN, NODE_MAX, f"a drive node id {NODE_MIN}..{NODE_MAX}")
+        _int_opt(out, "host", NODE_MIN, NODE_MAX, f"a host node id {NODE_MIN}..{NODE_MAX}")
+        if out["pace"] not in PACES:
+            raise ConfigError("hal.pace", out["pace"], "'drive' (blocking read) or 'host'")
+        if out["timestamps"] not in TIMESTAMPS:
+            raise ConfigError("hal.timestamps", out["timestamps"], "'drive' or 'receive'")
+        _float_opt(out, "open_timeout_s", 0.001, 600.0)
+        _float_opt(out, "enable_timeout_s", 0.001, 600.0)
+        _float_opt(out, "read_timeout_s", 0.0, 600.0)
+        _float_opt(out, "link_timeout_s", 0.001, 600.0)
+        _float_opt(out, "stats_interval_s", 0.001, 3600.0)
+        cls._validate_link(out)
+        return out
+
+    @classmethod
+    def _validate_link(cls, out: dict[str, Any]) -> None:
+        """Check (and normalise in place) the subclass's link options."""
+
+    def _open_transport(self) -> Transport:
+        """Open the subclass's transport (raises HalInitError)."""
+        raise NotImplementedError
+
+    def describe_link(self) -> str:
+        """Human-readable link, for error messages."""
+        return self.link
+
+    # ------------------------------------------------------------------ state
+    def _reset_link_state(self) -> None:
+        self._tick = 0
+        self._seq = 0  # next TORQUE_COMMAND seq (14 bits)
+        self._raw: int | None = None  # last sample counter (16 bits)
+        self._n = 0  # unwrapped counter of the newest sample
+        self._fresh = False  # newest sample not yet consumed by read()
+        self._sin = self._cos = 0
+        self._rx_ns = 0  # clock time at which the newest sample was received
+        self._t_anchor: int | None = None  # t_ns of sample n = anchor + n * period
+        self._last_heard = 0  # perf_counter_ns of the last valid frame from the drive
+        self._heard_any = False
+        self._nodes_seen: set[int] = set()
+        self._drive_state: DriveState | None = None
+        self._drive_fault = DriveFault.NONE
+        self._heartbeat: Heartbeat | None = None
+        self._fault_count: int | None = None
+        self._faulted = False
+        self._last_stats_tick = 0
+        self.link_counters: dict[str, int] = {
+            "rx_frames": 0,
+            "tx_frames": 0,
+            "samples": 0,
+            "lost": 0,
+            "duplicated": 0,
+            "late": 0,
+            "skipped": 0,
+            "resyncs": 0,
+            "crc_errors": 0,
+            "framing_errors": 0,
+            "unknown_ids": 0,
+            "rejects": 0,
+            "other_node": 0,
+            "host_frames": 0,
+            "send_errors": 0,
+            "heartbeats": 0,
+            "emergencies": 0,
+            "missed_emergencies": 0,
+            "drive_faults": 0,
+            "link_lost": 0,
+        }
+
+    @property
+    def drive_state(self) -> DriveState | None:
+        """The drive's state from its last HEARTBEAT (None before one was heard)."""
+        return self._drive_state
+
+    @property
+    def drive_fault(self) -> DriveFault:
+        return self._drive_fault
+
+    @property
+    def last_heartbeat(self) -> Heartbeat | None:
+        return self._heartbeat
+
+    # ------------------------------------------------------------------ lifecycle hooks
+    def _open(self, clock: Clock) -> None:
+        self._reset_link_state()
+        self._clock = clock
+        tr = self._open_transport()
+        if self._wrap is not None:
+            tr = self._wrap(tr)
+        self._tr = tr
+        try:
+            self.wait_heartbeat(self.options["open_timeout_s"])
+        except HalInitError:
+            tr.close()
+            self._tr = None
+            raise
+
+    def wait_heartbeat(self, timeout_s: float) -> Heartbeat:
+        """Poll the link until a HEARTBEAT from the drive arrives; HalInitError on timeout."""
+        end = time.perf_counter() + timeout_s
+        n0 = self.link_counters["heartbeats"]
+        while self.link_counters["heartbeats"] == n0:
+            left = end - time.perf_counter()
+            if left <= 0:
+                raise HalInitError(self._silence_message(timeout_s))
+            self._poll(min(left, 0.05))
+        assert self._heartbeat is not None
+        return self._heartbeat
+
+    def _silence_message(self, timeout_s: float) -> str:
+        where = f"{self.name}: no HEARTBEAT from drive node {self._node} on {self.describe_link()}"
+        where += f" within {timeout_s:g} s"
+        c = self.link_counters
+        if not c["rx_frames"]:
+            return where + ": nothing received at all (is the drive running on this link?)"
+        if self._nodes_seen and not self._heard_any:
+            nodes = ", ".join(str(n) for n in sorted(self._nodes_seen))
+            return where + f": frames from node(s) {nodes} only (check --node)"
+        if c["samples"]:
+            return where + f": {c['samples']} samples but no heartbeat"
+        return where + f": {c['rx_frames']} frames, none valid from this drive ({c})"
+
+    def _enable(self) -> None:
+        if self._drive_state is DriveState.FAULT:
+            raise HalOperationError(
+                f"drive node {self._node} is in FAULT ({self._drive_fault.name}); clear it "
+                "explicitly (rtctl drive clear-fault ...) after finding the cause"
+            )
+        self.send_control(ControlCmd.ENABLE)
+        end = time.perf_counter() + self.options["enable_timeout_s"]
+        while self._drive_state is not DriveState.ENABLED:
+            left = end - time.perf_counter()
+            if left <= 0 or self._drive_state is DriveState.FAULT:
+                raise HalTimeoutError(
+                    f"drive node {self._node} did not report ENABLED within "
+                    f"{self.options['enable_timeout_s']:g} s (state "
+                    f"{getattr(self._drive_state, 'name', None)}, fault {self._drive_fault.name})"
+                )
+            self._poll(min(left, 0.05))
+        self._faulted = False
+        self._fresh = False  # the loop's first tick uses a sample that follows ENABLE
+        if not self._send(make_torque_command(self._node, self.zero_code, self._seq, self._host)):
+            raise HalOperationError("could not send the first zero-torque command")
+        self._seq = (self._seq + 1) & SEQ_MASK
+
+    def _disable(self) -> None:
+        self.send_control(ControlCmd.DISABLE)
+
+    def _close(self) -> None:
+        tr, self._tr = self._tr, None
+        if tr is None:
+            return
+        try:
+            self._poll(0.0)
+            self._report_stats(self._tick)
+        finally:
+            tr.close()
+
+    def send_control(self, cmd: ControlCmd) -> bool:
+        """Send a CONTROL frame to the drive (setup path and the drive CLI)."""
+        return self._send(make_control(self._node, cmd, self._host))
+
+    def poll(self, timeout_s: float = 0.0) -> None:
+        """Handle what the link received, waiting up to ``timeout_s`` for the first frame."""
+        self._poll(timeout_s)
+
+    # ------------------------------------------------------------------ real-time path
+    def _read(self, sample: np.ndarray, tick: int) -> Status:
+        self._tick = tick
+        if tick - self._last_stats_tick >= self._stats_every:
+            self._report_stats(tick)
+        self._poll(0.0)
+        if not self._fresh and self.paces_loop and not self._faulted:
+            end = time.perf_counter_ns() + int(self._read_timeout_s * 1e9)
+            while not self._fresh and not self._faulted:
+                left = end - time.perf_counter_ns()
+                if left <= 0:
+                    break
+                self._poll(left * 1e-9)
+        if self._faulted:
+            return Status.FAULT
+        if not self._fresh:
+            if time.perf_counter_ns() - self._last_heard > self._link_timeout_ns:
+                self._lost_link(tick)
+                return Status.FAULT
+            return Status.NO_DATA
+        self._fresh = False
+        n = self._n
+        if self._t_anchor is None:
+            now = self._clock.now_ns() if self._clock is not None else 0
+            self._t_anchor = now - n * self._period_ns
+        if self.options["timestamps"] == "receive" and not getattr(self._clock, "virtual", True):
+            t_ns = self._rx_ns
+        else:
+            t_ns = self._t_anchor + n * self._period_ns
+        s, c = self._sin, self._cos
+        sample[SMP_SEQ] = n
+        sample[SMP_T_NS] = t_ns
+        sample[SMP_SIN] = s
+        sample[SMP_COS] = c
+        sample[SMP_CLIPPED] = (s == 0 or s == CODE_MAX) + (c == 0 or c == CODE_MAX)
+        return Status.OK
+
+    def _write(self, code: int, tick: int) -> Status:
+        if tick >= 0:
+            self._tick = tick
+        else:
+            code = self.zero_code
+        ok = self._send(make_torque_command(self._node, code, self._seq, self._host))
+        self._seq = (self._seq + 1) & SEQ_MASK
+        if self._faulted:
+            return Status.FAULT
+        if not ok:
+            self.counters["write_errors"] += 1
+            return Status.ERROR
+        return Status.OK
+
+    # ------------------------------------------------------------------ frames
+    def _send(self, frame: Frame) -> bool:
+        tr = self._tr
+        if tr is None:
+            return False
+        if tr.send([frame]) != 1:
+            self.link_counters["send_errors"] += 1
+            return False
+        self.link_counters["tx_frames"] += 1
+        log = self.frame_log
+        if log is not None:
+            t = self._clock.now_ns() if self._clock is not None else 0
+            log(self._tick, t, FRAME_TX, frame.arbitration_id, frame.data)
+        return True
+
+    def _poll(self, timeout_s: float) -> None:
+        tr = self._tr
+        if tr is None:
+            return
+        frames = tr.recv(timeout_s)
+        dec = getattr(tr, "decoder", None)
+        if dec is not None:
+            self.link_counters["crc_errors"] = dec.stats.crc
+            self.link_counters["framing_errors"] = dec.stats.cobs + dec.stats.length
+        if not frames:
+            return
+        t = self._clock.now_ns() if self._clock is not None else 0
+        log = self.frame_log
+        for f in frames:
+            self.link_counters["rx_frames"] += 1
+            if log is not None:
+                try:
+                    log(self._tick, t, FRAME_RX, f.arbitration_id, f.data)
+                except Exception:  # noqa: BLE001 - a frame the log cannot hold is still handled
+                    pass
+            self._handle(f, t)
+
+    def _handle(self, f: Frame, t_ns: int) -> None:
+        c = self.link_counters
+        msg = parse(f)
+        if type(msg) is Reject:
+            if msg.reason in _UNKNOWN:
+                c["unknown_ids"] += 1
+            else:
+                c["rejects"] += 1
+            return
+        if msg.node != self._node:
+            c["other_node"] += 1
+            self._nodes_seen.add(msg.node)
+            return
+        kind = type(msg)
+        if kind is TorqueCommand or kind is Control:
+            c["host_frames"] += 1  # our own echo (udp_multicast) or another host
+            return
+        self._heard_any = True
+        self._last_heard = time.perf_counter_ns()
+        if kind is ResolverSample:
+            self._on_sample(msg, t_ns)  # type: ignore[arg-type]
+        elif kind is Heartbeat:
+            self._on_heartbeat(msg)  # type: ignore[arg-type]
+        elif kind is Emergency:
+            self._on_emergency(msg)  # type: ignore[arg-type]
+
+    def _on_sample(self, m: ResolverSample, t_ns: int) -> None:
+        c = self.link_counters
+        c["samples"] += 1
+        if self._raw is None:
+            self._n = m.counter
+        else:
+            d = seq_delta(m.counter, self._raw, 16)
+            if d == 0:
+                c["duplicated"] += 1
+                return
+            if -RESYNC_WINDOW <= d < 0:
+                c["late"] += 1
+                return
+            if d < 0 or d > RESYNC_WINDOW:
+                c["resyncs"] += 1
+                d = 1
+            else:
+                c["lost"] += d - 1
+            if self._fresh:
+                c["skipped"] += 1
+            self._n += d
+        self._raw = m.counter
+        self._sin = m.sin_code
+        self._cos = m.cos_code
+        self._rx_ns = t_ns
+        self._fresh = True
+
+    def _on_heartbeat(self, m: Heartbeat) -> None:
+        self.link_counters["heartbeats"] += 1
+        self._heartbeat = m
+        old = self._drive_state
+        if m.state is not old:
+            self._drive_state = m.state
+            self._event(Ev.DRIVE_STATE, -1 if old is None else int(old), int(m.state), int(m.fault))
+        self._drive_fault = m.fault
+        if m.state is DriveState.FAULT:
+            self._drive_faulted(m.fault)
+        elif m.state is not DriveState.ENABLED and self.state is State.ENABLED:
+            # the drive left ENABLED on its own (restarted, disabled by someone else)
+            self._drive_faulted(DriveFault.NONE)
+
+    def _on_emergency(self, m: Emergency) -> None:
+        c = self.link_counters
+        c["emergencies"] += 1
+        if self._fault_count is not None:
+            jump = (m.fault_count - self._fault_count) & 0xFF
+            if jump > 1 and m.fault is not DriveFault.NONE:
+                c["missed_emergencies"] += jump - 1
+        self._fault_count = m.fault_count
+        if m.fault is not DriveFault.NONE:
+            self._drive_fault = m.fault
+            old = self._drive_state
+            if old is not DriveState.FAULT:
+                self._drive_state = DriveState.FAULT
+                self._event(
+                    Ev.DRIVE_STATE,
+                    -1 if old is None else int(old),
+                    int(DriveState.FAULT),
+                    int(m.fault),
+                )
+            self._drive_faulted(m.fault)
+
+    def _drive_faulted(self, fault: DriveFault) -> None:
+        if self._faulted or self.state is not State.ENABLED:
+            return
+        self._faulted = True
+        self.link_counters["drive_faults"] += 1
+        self._event(Ev.FAULT, float(FaultCode.DRIVE_FAULT), float(fault))
+
+    def _lost_link(self, tick: int) -> None:
+        if self._faulted:
+            return
+        self._faulted = True
+        self.link_counters["link_lost"] += 1
+        silent_s = (time.perf_counter_ns() - self._last_heard) * 1e-9
+        self._event(Ev.FAULT, float(FaultCode.LINK_LOST), silent_s)
+
+    def _event(self, code: Ev, a0: float = 0, a1: float = 0, a2: float = 0, a3: float = 0) -> None:
+        log = self.event_log
+        if log is not None:
+            try:
+                log(self._tick, code, a0, a1, a2, a3)
+            except Exception:  # noqa: BLE001 - reporting must not break the tick
+                pass
+
+    def _report_stats(self, tick: int) -> None:
+        self._last_stats_tick = tick
+        c = self.link_counters
+        self._event(Ev.LINK_STATS, c["lost"], c["duplicated"], c["late"], c["crc_errors"])
+
+    def stats(self) -> dict[str, int]:
+        out = super().stats()
+        out.update(self.link_counters)
+        hb = self._heartbeat
+        if hb is not None:
+            out["drive_bad_frames"] = hb.bad_frames
+            out["drive_rejected_cmds"] = hb.rejected_cmds
+            out["drive_lost_cmds"] = hb.lost_cmds
+        return out
