@@ -4,7 +4,10 @@
 *virtual* time: it ticks once at start (so the host hears a sample and a heartbeat) and then
 exactly once after every command frame addressed to it (TORQUE_COMMAND or CONTROL), with
 ``now_ns = ticks * period``. While nothing arrives for ``poll_s`` it repeats its HEARTBEAT
-(without ticking), so a host that opens the link after the drive started still hears it. Nothing
+(without ticking), so a host that opens the link after the drive started still hears it.
+With ``idle_tick_s`` set, once commands have started, a silence of that long ticks anyway
+(fault-injection tests that drop frames: the host's blocking read would otherwise wait for a
+sample that the drive never sends). Nothing
 depends on the wall clock or on thread timing: the frames the drive produces are a pure function
 of the frames the host sent, so a run with the bridge backend in drive-paced mode (``pace =
 "drive"``, blocking read) under the lockstep clock is deterministic over a real link (python-can
@@ -31,10 +34,17 @@ _STEP_CMDS = (int(Cmd.TORQUE_COMMAND), int(Cmd.CONTROL))
 class LockstepDrive:
     """Run ``drive`` on ``transport`` in a thread, one tick per host command (virtual time)."""
 
-    def __init__(self, drive: Drive, transport: Transport, poll_s: float = 0.02) -> None:
+    def __init__(
+        self,
+        drive: Drive,
+        transport: Transport,
+        poll_s: float = 0.02,
+        idle_tick_s: float | None = None,
+    ) -> None:
         self.drive = drive
         self.transport = transport
         self.poll_s = poll_s
+        self.idle_tick_s = idle_tick_s
         self.ticks = 0
         self.frames_in = 0
         self.error: BaseException | None = None
@@ -72,15 +82,23 @@ class LockstepDrive:
         try:
             self._step()
             period = self.drive.config.period_ns
+            commanded = False
+            wait = self.poll_s
             while not self._stop.is_set():
-                frames = self.transport.recv(self.poll_s)
-                if not frames:  # idle: repeat the heartbeat (no tick) so a late host hears us
-                    self.transport.send([self.drive.heartbeat()])
+                frames = self.transport.recv(wait)
+                if not frames:
+                    if commanded and self.idle_tick_s is not None:
+                        self._step()  # the host waits for a frame that got lost: move on
+                    else:  # repeat the heartbeat (no tick) so a late host hears us
+                        self.transport.send([self.drive.heartbeat()])
                 for f in frames:
                     self.frames_in += 1
                     # handled at the end of the last period: acts from the next tick
                     self.drive.handle(f, self.ticks * period - 1)
                     if f.arbitration_id in self._ids:
+                        commanded = True
                         self._step()
+                if commanded and self.idle_tick_s is not None:
+                    wait = self.idle_tick_s
         except BaseException as err:  # noqa: BLE001 - reported to the test through .error
             self.error = err

@@ -1,0 +1,180 @@
+"""Bridge backends (hal.can_bridge, hal.serial_bridge): options, lifecycle, lockstep runs.
+
+One suite parametrised over the links: python-can ``virtual`` (in-process), serial over a pty,
+and python-can's ``slcan`` driver against the emulated adapter on a pty. firmware_sim's Drive is
+stepped by the host's commands (firmware_sim.lockstep), so a whole PID move is deterministic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hal.can_bridge import CanHal
+from hal.protocol import ControlCmd, DriveState
+from hal.serial_bridge import SerialHal
+from rtctl.assembly import layout_for
+from rtctl.clock import LockstepClock
+from rtctl.config import make_config
+from rtctl.errors import ConfigError, HalInitError, HalOperationError
+from rtctl.events import Ev, FaultCode
+from rtctl.loop import MemorySink
+from rtctl.record import FRAME_RX, FRAME_TX, KIND_FRAME, W_KIND
+from rtctl.run import run
+from tests.hal.bridge_helpers import LINKS, lockstep_link
+
+DURATION = 0.5  # s of the move per lockstep run (1000 ticks)
+
+
+def _cfg(duration: float = DURATION):
+    return make_config({"controller": "pid", "duration_s": duration, "log": {"enabled": False}})
+
+
+# ----------------------------------------------------------------------------- options
+@pytest.mark.parametrize(
+    "cls,opts,field",
+    [
+        (CanHal, {"node": 0}, "hal.node"),
+        (CanHal, {"node": 63}, "hal.node"),
+        (CanHal, {"host": 1.5}, "hal.host"),
+        (CanHal, {"pace": "wall"}, "hal.pace"),
+        (CanHal, {"timestamps": "x"}, "hal.timestamps"),
+        (CanHal, {"link_timeout_s": 0}, "hal.link_timeout_s"),
+        (CanHal, {"open_timeout_s": float("nan")}, "hal.open_timeout_s"),
+        (CanHal, {"bitrate": 12}, "hal.bitrate"),
+        (CanHal, {"interface": "slcan", "channel": "/dev/x", "bitrate": 300_000}, "hal.bitrate"),
+        (CanHal, {"interface": "udp_multicast", "channel": "ff15::1"}, "hal.channel"),
+        (CanHal, {"interface": "udp_multicast", "channel": "239.1.2.3"}, "hal.channel"),
+        (CanHal, {"interface": ""}, "hal.interface"),
+        (CanHal, {"udp_port": 0}, "hal.udp_port"),
+        (CanHal, {"baudrate": 9600}, "hal.baudrate"),  # a serial option on the can backend
+        (SerialHal, {}, "hal.port"),
+        (SerialHal, {"port": "/dev/x", "baudrate": 10}, "hal.baudrate"),
+        (SerialHal, {"port": "/dev/x", "channel": "can0"}, "hal.channel"),
+    ],
+)
+def test_bad_options_name_the_field(cls, opts, field):
+    cfg = _cfg()
+    with pytest.raises(ConfigError) as ei:
+        cls(opts, cfg.rig, cfg.period)
+    assert ei.value.field == field
+
+
+def test_good_options_and_defaults():
+    cfg = _cfg()
+    h = CanHal({"interface": "udp_multicast", "channel": "ff11::7:1"}, cfg.rig, cfg.period)
+    assert h.options["node"] == 1 and h.options["host"] == 62 and h.paces_loop
+    h2 = SerialHal({"port": "/dev/null", "pace": "host"}, cfg.rig, cfg.period)
+    assert not h2.paces_loop and h2.link == "serial"
+    assert CanHal.paces_loop  # the class default: drive-paced
+    h.close()
+    h2.close()
+
+
+def test_open_without_a_drive_times_out_clearly():
+    cfg = _cfg()
+    h = CanHal(
+        {"interface": "virtual", "channel": "rtctl-nobody", "open_timeout_s": 0.05},
+        cfg.rig,
+        cfg.period,
+    )
+    with pytest.raises(HalInitError, match="no HEARTBEAT from drive node 1"):
+        h.open(LockstepClock())
+    assert h.state.name == "FAILED"
+    h.close()
+    h.close()
+    assert h.state.name == "CLOSED"
+
+
+# ----------------------------------------------------------------------------- lockstep runs
+def _run(cls, opts, cfg, **kw):
+    hal = cls(opts, cfg.rig, cfg.period, **kw)
+    sink = MemorySink(layout_for(cfg, has_truth=False, link=hal.link).width, capacity=8192)
+    res = run(cfg, hal=hal, clock=LockstepClock(), sink=sink)
+    return res, sink, hal
+
+
+def _sim(cfg):
+    sink = MemorySink(layout_for(cfg, has_truth=True, link="").width, capacity=4096)
+    res = run(cfg, sink=sink)
+    return res, sink
+
+
+@pytest.fixture(scope="module")
+def sim_reference():
+    return _sim(_cfg())
+
+
+@pytest.mark.parametrize("kind", LINKS)
+def test_lockstep_pid_move_matches_sim(kind, sim_reference):
+    """A whole PID move over the link tracks like the sim backend.
+
+    Not bit-identical: over a link the command computed from sample k acts from t_{k+1} (one
+    period of transport delay, as on a real drive), where the sim backend applies it from t_k.
+    With the PID gains of the thesis that extra 0.5 ms changes the measured angle by < 0.01°
+    over the move (0.005° observed) and the max tracking error by < 20 %.
+    """
+    cfg = _cfg()
+    with lockstep_link(kind, cfg) as (cls, opts, ld):
+        res, sink, hal = _run(cls, opts, cfg)
+    s = res.summary
+    assert s["stop_reason"] == "completed", s
+    assert s["ticks"] == cfg.ticks_per_repetition
+    st = s["hal_stats"]
+    assert st["lost"] == st["duplicated"] == st["late"] == st["skipped"] == 0
+    assert st["no_data"] == 0 and st["write_errors"] == 0
+    assert ld.drive.counters.accepted >= s["ticks"]
+    assert ld.drive.counters.rejected_cmds == 0 and ld.drive.counters.lost == 0
+    assert ld.drive.state is DriveState.DISABLED  # disabled at close
+    ref, rsink = sim_reference
+    th = res.layout.ctrl_offset + 2
+    dtheta = sink.ticks()[:, th] - rsink.ticks()[:, ref.layout.ctrl_offset + 2]
+    assert np.degrees(np.max(np.abs(dtheta))) < 0.01
+    assert s["max_abs_error_deg"] < 1.2 * ref.summary["max_abs_error_deg"] + 0.005
+    # every frame, both directions, was handed to the frame log
+    rec = sink.records[: sink.count]
+    fr = rec[rec[:, W_KIND] == KIND_FRAME]
+    assert np.sum(fr[:, 3] == FRAME_RX) == st["rx_frames"]
+    assert np.sum(fr[:, 3] == FRAME_TX) == st["tx_frames"]
+    if kind == "slcan-pty":
+        sl = ld.transport.slcan
+        assert sl.opens >= 2 and ld.transport.bitrate_code == 8  # C, S8, "", O, O accepted
+        assert sl.bad_lines == 0
+
+
+def test_lockstep_run_is_deterministic():
+    """Two runs over virtual CAN give identical records (timing words aside)."""
+    cfg = _cfg(0.25)
+    out = []
+    for _ in range(2):
+        with lockstep_link("virtual", cfg) as (cls, opts, _ld):
+            res, sink, _ = _run(cls, opts, cfg)
+        out.append(sink.ticks())
+    timing = res.layout.topic("/loop/timing").offset
+    assert np.array_equal(out[0][:, :timing], out[1][:, :timing])
+
+
+def test_enable_refused_while_the_drive_is_in_fault():
+    """A latched fault is cleared only explicitly: enable() refuses and says how."""
+    cfg = _cfg()
+    with lockstep_link("virtual", cfg) as (cls, opts, ld):
+        hal = cls(opts, cfg.rig, cfg.period)
+        events = []
+        hal.event_log = lambda tick, code, *a: events.append((code, *a))
+        hal.open(LockstepClock())
+        try:
+            hal.send_control(ControlCmd.ESTOP)
+            hal.poll(0.5)
+            while hal.drive_state is not DriveState.FAULT:
+                hal.poll(0.5)
+            with pytest.raises(HalOperationError, match="clear-fault"):
+                hal.enable()
+            hal.send_control(ControlCmd.CLEAR_FAULT)
+            while hal.drive_state is not DriveState.DISABLED:
+                hal.poll(0.5)
+            hal.enable()
+            assert hal.drive_state is DriveState.ENABLED
+        finally:
+            hal.close()
+    assert (Ev.DRIVE_STATE, 0, 2, 4, 0) in [tuple(e) for e in events]  # DISABLED->FAULT(ESTOP)
+    assert not any(e[0] == Ev.FAULT and e[1] == FaultCode.DRIVE_FAULT for e in events)

@@ -1,0 +1,294 @@
+"""Bridge backends under faults: scripted frames (in-memory transport), injected link damage
+(lockstep over virtual CAN), bad CRC on serial, bus errors on send, and fuzzing."""
+
+from __future__ import annotations
+
+import os
+import random
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from hal.base import N_SAMPLE, SMP_SEQ, State, Status
+from hal.framing import encode_frame
+from hal.protocol import (
+    Cmd,
+    DriveFault,
+    DriveState,
+    Frame,
+    TorqueCommand,
+    arbitration_id,
+    make_emergency,
+    make_heartbeat,
+    make_sample,
+    parse,
+)
+from hal.serial_bridge import SerialHal
+from hal.transport import open_pty
+from rtctl.clock import LockstepClock
+from rtctl.config import make_config
+from rtctl.events import Ev, FaultCode
+from tests.hal.bridge_helpers import FaultyTransport, MemCanHal, lockstep_link
+
+CFG = make_config({"controller": "pid", "duration_s": 0.25, "log": {"enabled": False}})
+
+
+def _hb(state=DriveState.DISABLED, fault=DriveFault.NONE) -> Frame:
+    return make_heartbeat(1, state, fault, 0, 0, 0)
+
+
+def _opened(pace: str = "drive", **opts) -> tuple[MemCanHal, list]:
+    """A MemCanHal opened (a heartbeat is waiting) and enabled."""
+    hal = MemCanHal(
+        {"interface": "virtual", "channel": "mem", "pace": pace, "read_timeout_s": 0.001, **opts},
+        CFG.rig,
+        CFG.period,
+    )
+    events: list = []
+    hal.event_log = lambda tick, code, *a: events.append((int(code), *a))
+    orig = hal._open_transport
+
+    def primed():
+        tr = orig()
+        tr.inbox.append(_hb())
+        return tr
+
+    hal._open_transport = primed  # type: ignore[method-assign]
+    hal.open(LockstepClock())
+    hal.mem.inbox.append(_hb(DriveState.ENABLED))
+    hal.enable()
+    hal.mem.outbox.clear()
+    return hal, events
+
+
+def _read(hal) -> tuple[Status, np.ndarray]:
+    s = np.zeros(N_SAMPLE, np.int64)
+    return hal.read(s, 0), s
+
+
+def test_sample_counter_gaps_duplicates_late_and_wrap():
+    hal, _ = _opened()
+    try:
+        seqs = []
+        for c in (65534, 65535, 0, 2, 2, 1, 5):  # wrap, gap of 1, duplicate, late, gap of 2
+            hal.mem.inbox.append(make_sample(1, 100, 200, c))
+            st, s = _read(hal)
+            if st is Status.OK:
+                seqs.append(int(s[SMP_SEQ]))
+        assert seqs == [65534, 65535, 65536, 65538, 65541]  # unwrapped to int64
+        c = hal.stats()
+        assert (c["lost"], c["duplicated"], c["late"], c["samples"]) == (3, 1, 1, 7)
+        assert c["no_data"] == 2
+    finally:
+        hal.close()
+
+
+def test_host_pace_takes_the_newest_sample_and_counts_skipped():
+    hal, _ = _opened(pace="host")
+    try:
+        assert _read(hal)[0] is Status.NO_DATA  # nothing yet: never blocks
+        hal.mem.inbox += [make_sample(1, 1, 1, 10), make_sample(1, 2, 2, 11)]
+        st, s = _read(hal)
+        assert st is Status.OK and s[SMP_SEQ] == 11 and hal.stats()["skipped"] == 1
+    finally:
+        hal.close()
+
+
+def test_unknown_ids_and_bad_frames_are_counted_never_applied():
+    hal, _ = _opened()
+    try:
+        hal.mem.inbox += [
+            Frame(arbitration_id(1, 0x1F), b"\x00"),  # unknown cmd
+            Frame(0x005, b"\x00" * 8),  # node 0
+            Frame(0x900, b""),  # beyond 11 bits
+            Frame(arbitration_id(1, Cmd.RESOLVER_SAMPLE), b"\x00" * 4),  # bad length
+            Frame(arbitration_id(1, Cmd.HEARTBEAT), bytes([9, 0, 0, 0, 0, 0, 0, 0])),  # bad state
+            make_sample(2, 0, 0, 0),  # another drive
+        ]
+        assert _read(hal)[0] is Status.NO_DATA
+        c = hal.stats()
+        assert c["unknown_ids"] == 3 and c["rejects"] == 2 and c["other_node"] == 1
+        assert hal.mem.outbox == [] and hal.state is State.ENABLED
+    finally:
+        hal.close()
+
+
+def test_out_of_range_codes_are_refused_and_not_sent():
+    hal, _ = _opened()
+    try:
+        for code in (-1, 4096, 1 << 40):
+            assert hal.write(code, 0) is Status.INVALID
+        assert hal.mem.outbox == []
+        assert hal.write(4095, 0) is Status.OK
+        (cmd,) = [parse(f) for f in hal.mem.outbox]
+        assert isinstance(cmd, TorqueCommand) and cmd.code == 4095 and cmd.host == 62
+    finally:
+        hal.close()
+
+
+def test_send_raising_a_bus_error_is_an_error_status_not_an_exception():
+    hal, _ = _opened()
+    try:
+        hal.mem.fail_sends = True
+        assert hal.write(2048, 0) is Status.ERROR
+        assert hal.write(2048, 1) is Status.ERROR
+        c = hal.stats()
+        assert c["write_errors"] == 2 and c["send_errors"] == 2
+        hal.mem.fail_sends = False
+        assert hal.write(2048, 2) is Status.OK
+    finally:
+        hal.close()
+
+
+@pytest.mark.parametrize(
+    "frame,fault",
+    [
+        (_hb(DriveState.FAULT, DriveFault.WATCHDOG), DriveFault.WATCHDOG),
+        (make_emergency(1, DriveFault.OVERSPEED, 1, 120.0), DriveFault.OVERSPEED),
+        (_hb(DriveState.DISABLED), DriveFault.NONE),  # drive left ENABLED by itself
+    ],
+)
+def test_drive_fault_faults_read_and_write(frame, fault):
+    hal, events = _opened()
+    try:
+        hal.mem.inbox += [make_sample(1, 1, 1, 0), frame]
+        assert _read(hal)[0] is Status.FAULT
+        assert hal.write(2100, 1) is Status.FAULT
+        assert (int(Ev.FAULT), float(FaultCode.DRIVE_FAULT), float(fault), 0, 0) in events
+        assert hal.stats()["drive_faults"] == 1
+    finally:
+        hal.close()
+    # close still sent zero torque and DISABLE
+    assert [parse(f).code for f in hal.mem.outbox if isinstance(parse(f), TorqueCommand)][
+        -1
+    ] == 2048
+
+
+def test_silent_drive_is_a_lost_link():
+    hal, events = _opened(link_timeout_s=0.005)
+    try:
+        time.sleep(0.01)
+        assert _read(hal)[0] is Status.FAULT
+        assert any(e[0] == Ev.FAULT and e[1] == FaultCode.LINK_LOST for e in events)
+    finally:
+        hal.close()
+    assert any(e[0] == Ev.LINK_STATS for e in events)  # reported at close
+
+
+def test_fuzz_random_frames_never_crash_and_are_all_accounted_for():
+    rng = random.Random(7)
+    hal, _ = _opened(pace="host")
+    try:
+        sample = np.zeros(N_SAMPLE, np.int64)
+        n = 2  # the heartbeats of open() and enable()
+        for i in range(200):
+            batch = [
+                Frame(
+                    rng.randrange(0, 0x900),
+                    bytes(rng.randrange(256) for _ in range(rng.randrange(10))),
+                )
+                for _ in range(100)
+            ]
+            n += len(batch)
+            hal.mem.inbox += batch
+            assert hal.read(sample, i) in (Status.OK, Status.NO_DATA, Status.FAULT)
+        c = hal.stats()
+        assert c["rx_frames"] == n
+        classified = sum(
+            c[k]
+            for k in (
+                "unknown_ids",
+                "rejects",
+                "other_node",
+                "host_frames",
+                "samples",
+                "heartbeats",
+                "emergencies",
+            )
+        )
+        assert classified == n
+        assert hal.mem.outbox == []  # nothing received ever makes the host send
+    finally:
+        hal.close()
+
+
+def test_fuzz_random_bytes_on_serial_and_bad_crc():
+    """Garbage and CRC-damaged frames on a pty: counted by the decoder, never a sample."""
+    master, slave, path = open_pty()
+    os.set_blocking(master, False)
+    rng = random.Random(3)
+    hal = SerialHal({"port": path, "pace": "host", "open_timeout_s": 5.0}, CFG.rig, CFG.period)
+    try:
+        # pyserial flushes its input on open: the heartbeat must come after
+        timer = threading.Timer(0.2, os.write, (master, encode_frame(_hb())))
+        timer.start()
+        hal.open(LockstepClock())
+        timer.join()
+        good = bytearray(encode_frame(make_sample(1, 10, 20, 5)))
+        good[3] ^= 0x40  # a payload bit flipped in transit: CRC mismatch
+        os.write(master, bytes(good))
+        sample = np.zeros(N_SAMPLE, np.int64)
+        for _ in range(40):
+            os.write(master, bytes(rng.randrange(256) for _ in range(500)))
+            hal.read(sample, 0)
+        end = time.monotonic() + 5
+        while time.monotonic() < end:
+            hal.poll(0.01)
+            if hal.stats()["crc_errors"] + hal.stats()["framing_errors"] > 50:
+                break
+        c = hal.stats()
+        assert c["crc_errors"] >= 1 and c["framing_errors"] > 10
+        assert c["samples"] <= 1  # a random valid frame is possible but improbable
+    finally:
+        hal.close()
+        os.close(master)
+        os.close(slave)
+
+
+def test_duplicated_and_reordered_frames_in_a_lockstep_run():
+    """Every drive frame sent twice, heartbeats/samples swapped: the move still completes and
+    its control is unchanged; duplicates are counted, not used."""
+    from tests.hal.test_bridge import _run
+
+    clean = None
+    for dup in (0.0, 1.0):
+        with lockstep_link(
+            "virtual",
+            CFG,
+            drive_wrapper=lambda tr, dup=dup: FaultyTransport(
+                tr, seed=5, duplicate=dup, reorder=0.3
+            ),
+        ) as (cls, opts, ld):
+            res, sink, _ = _run(cls, opts, CFG)
+        s = res.summary
+        assert s["stop_reason"] == "completed"
+        if dup:
+            assert s["hal_stats"]["duplicated"] >= s["ticks"]
+            timing = res.layout.topic("/loop/timing").offset
+            assert np.array_equal(sink.ticks()[:, 3:timing][:, 1:], clean[:, 3:timing][:, 1:])
+        else:
+            clean = sink.ticks()
+
+
+def test_dropped_and_delayed_samples_in_a_lockstep_run():
+    """Drive→host samples dropped or delayed: counted as lost / late; the run completes."""
+    from tests.hal.test_bridge import _run
+
+    sample_id = arbitration_id(1, Cmd.RESOLVER_SAMPLE)
+    faulty = {}
+
+    def wrap(tr):
+        faulty["t"] = FaultyTransport(tr, seed=11, drop=0.004, delay=0.004, ids={sample_id})
+        return faulty["t"]
+
+    with lockstep_link("virtual", CFG, drive_wrapper=wrap, idle_tick_s=0.05) as (cls, opts, ld):
+        res, _, _ = _run(cls, opts, CFG)
+    s = res.summary
+    done = faulty["t"].done
+    assert done["drop"] >= 1 and done["delay"] >= 1
+    assert s["stop_reason"] == "completed", s
+    c = s["hal_stats"]
+    assert c["late"] == done["delay"]
+    assert c["lost"] == done["drop"] + done["delay"]  # a late sample was first seen as a gap
