@@ -402,7 +402,7 @@ def compiled_step_time(run: LawRun, repeats: int = 5, min_steps: int = 20000) ->
     }
 
 
-def compiled_step_distribution(run: LawRun, chunk: int = 64) -> dict[str, float]:
+def compiled_step_distribution(run: LawRun, chunk: int = 256) -> dict[str, float]:
     """Median / p99 of per-step means over ``chunk``-step blocks of one replay (each block
     timed from Python around a compiled call; the ~1 µs call overhead is divided by chunk)."""
     spec = run.instance.spec
@@ -1473,7 +1473,7 @@ def cmd_bench_batch(args: argparse.Namespace) -> int:
             f"{d['compiled_chunk_median_us']:>11.3f}{d['compiled_chunk_p99_us']:>11.3f}"
             f"{d['in_loop_median_us']:>18.3f}{d['in_loop_p99_us']:>8.3f}"
         )
-    print("  (compiled: SPEC.step replaying recorded inputs; chunk = per-step mean of 64-step "
+    print("  (compiled: SPEC.step replaying recorded inputs; chunk = per-step mean of 256-step "
           "blocks; in loop: timing['compute'] = decode + trajectory + law + DAC encode)")
     return 0
 
