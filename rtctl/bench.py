@@ -6,6 +6,10 @@ medians and ratios, repeat, and never turn these numbers into test assertions.
 - ``rtctl bench loop``: lockstep closed loop with logging on (ticks/s, × real time); the
   realtime 2 kHz loop for N seconds (lateness and per-stage distributions, overruns, drops), with
   and without SCHED_FIFO + CPU pinning; the python-control peer baseline.
+- ``rtctl bench batch`` (rtctl.compare): the batch simulator against python-control, and the
+  per-step compute time of every law.
+- ``rtctl bench steps`` (rtctl.steps): each law's achievable step on the host and on the
+  simulated transputer target.
 """
 
 from __future__ import annotations
@@ -161,9 +165,10 @@ def register(sub: Any) -> None:
     pl.set_defaults(func=cmd_bench_loop)
     import importlib
 
-    for mod in ("rtctl.steps",):  # modules that add their own `rtctl bench <name>`
+    # modules that add their own `rtctl bench <name>`: (module, registering function)
+    for mod, fn in (("rtctl.steps", "register"), ("rtctl.compare", "register_bench")):
         try:
-            importlib.import_module(mod).register(bsub)
+            getattr(importlib.import_module(mod), fn)(bsub)
         except ModuleNotFoundError as err:
             if err.name != mod:
                 raise
