@@ -1,12 +1,15 @@
 """Reading rtctl MCAP logs, including logs whose writer was killed before finishing.
 
-One sequential pass over the file's records (``mcap.stream_reader.StreamReader`` with
-``emit_chunks=True``, the record reader under ``NonSeekingReader``) collects metadata, schemas,
-channels and every chunk, so a file without a summary or footer is read exactly like a finished
-one up to its last complete chunk. Each chunk is decompressed, its CRC checked, and its Message
-records located with a light scan of record headers; every fixed-size topic is then decoded at
-once with a numpy structured dtype over the chunk bytes. Nothing from the file is ever
-unpickled or evaluated: metadata and /events are JSON, topics are fixed binary layouts.
+One sequential pass over the file's top-level records, in memory, collects metadata, schemas,
+channels and every chunk (message indexes and the summary section are skipped, not parsed), so
+a file without a summary or footer is read exactly like a finished one up to its last complete
+chunk. Each chunk is decompressed (one reused zstd context), its CRC checked, and its Message
+records located: runs of the writer's fixed-size interleaved tick rows are recognised with
+numpy (a row's record headers are learned when a channel repeats, then every following row is
+checked header by header at once), anything else goes through a generic record loop. Each
+fixed-size topic is then decoded with one copy from strided views of the chunk bytes. Nothing
+from the file is ever unpickled or evaluated: metadata and /events are JSON, topics are fixed
+binary layouts. Throughput: ~2 M messages/s on a 10-minute 2 kHz log (tools/bench_replay.py).
 
 A file is ``recovered`` when the pass ended before the footer (EndOfFile, a CRC mismatch, a
 short or undecodable record): everything before the failing record is kept and
@@ -27,8 +30,7 @@ import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Footer, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from rtctl.errors import LogFormatError
@@ -65,14 +67,32 @@ class LogData:
 
 
 @dataclass
+class _Part:
+    """Where one channel's messages sit in one decompressed chunk: either ``offsets`` (int64
+    array of message *body* offsets) or ``count`` bodies from ``first`` every ``stride`` bytes."""
+
+    data: bytes
+    offsets: np.ndarray | None
+    first: int
+    stride: int
+    count: int
+    length: int  # body length, bytes (-1: varies between messages)
+
+    def body_offsets(self) -> np.ndarray:
+        if self.offsets is not None:
+            return self.offsets
+        return self.first + np.arange(self.count, dtype=np.int64) * self.stride
+
+
+@dataclass
 class _Scan:
     """Raw result of one pass over a file."""
 
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
-    # channel id -> list of (chunk bytes, int64 array of message *body* offsets, body length)
-    parts: dict[int, list[tuple[bytes, np.ndarray, int]]] = field(default_factory=dict)
+    parts: dict[int, list[_Part]] = field(default_factory=dict)  # channel id -> its parts
+    row_sig: Any = None  # the last tick-row signature seen (carried from chunk to chunk)
     raw: list[tuple[int, int, int, int, bytes]] = field(default_factory=list)  # keep_raw only
     complete: bool = False
     note: str = ""
@@ -93,46 +113,130 @@ def _open_checked(path: str | Path) -> Any:
     return fh
 
 
-def _chunk_bytes(chunk: Chunk) -> bytes:
-    if chunk.compression == "zstd":
-        import zstandard
+_CHUNK_HDR = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
+_ZSTD: Any = None  # one reusable decompression context
 
-        data = zstandard.ZstdDecompressor().decompress(
-            chunk.data, max_output_size=chunk.uncompressed_size
-        )
-    elif chunk.compression == "lz4":
+
+def _decompress(compression: str, payload: Any, size: int, crc: int) -> bytes:
+    """Decompress one chunk's records and check its size and CRC (McapError on a mismatch)."""
+    global _ZSTD
+    if compression == "zstd":
+        if _ZSTD is None:
+            import zstandard
+
+            _ZSTD = zstandard.ZstdDecompressor()
+        data = _ZSTD.decompress(payload, max_output_size=size)
+    elif compression == "lz4":
         import lz4.frame
 
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = bytes(chunk.data)
+        data = lz4.frame.decompress(payload)
+    elif compression == "":
+        data = bytes(payload)
     else:
-        raise McapError(f"unsupported chunk compression {chunk.compression!r}")
-    if len(data) != chunk.uncompressed_size:
-        raise McapError(f"chunk size {len(data)} != declared {chunk.uncompressed_size}")
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise McapError(f"unsupported chunk compression {compression!r}")
+    if len(data) != size:
+        raise McapError(f"chunk size {len(data)} != declared {size}")
+    if crc and zlib.crc32(data) != crc:
         raise McapError("chunk CRC mismatch")
     return data
 
 
+def _chunk_bytes(chunk: Chunk) -> bytes:
+    """The decompressed, CRC-checked records of an mcap ``Chunk`` record."""
+    return _decompress(
+        chunk.compression, chunk.data, chunk.uncompressed_size, chunk.uncompressed_crc
+    )
+
+
+# A "row signature": the Message records one tick writes, back to back (the writer's
+# interleaved layout): ((offset in the row, record length, channel id), ...), row size.
+_RowSig = tuple[tuple[tuple[int, int, int], ...], int]
+
+
+def _row_expected(sig: _RowSig) -> list[tuple[int, np.ndarray]]:
+    out = []
+    for off, ln, ch in sig[0]:
+        hdr = struct.pack("<BQH", int(Opcode.MESSAGE), ln, ch)
+        out.append((off, np.frombuffer(hdr, dtype=np.uint8)))
+    return out
+
+
+def _match_rows(buf: np.ndarray, pos: int, sig: _RowSig, expected: list) -> int:
+    """How many consecutive rows of ``sig`` start at ``pos`` (every record header checked)."""
+    size = sig[1]
+    m = (buf.shape[0] - pos) // size
+    if m <= 0:
+        return 0
+    rows = buf[pos : pos + m * size].reshape(m, size)
+    ok = np.ones(m, dtype=bool)
+    for off, hdr in expected:
+        ok &= (rows[:, off : off + hdr.shape[0]] == hdr).all(axis=1)
+    return m if ok.all() else int(np.argmin(ok))
+
+
 def _scan_chunk(scan: _Scan, data: bytes, keep_raw: bool) -> None:
-    """Register the chunk's schemas/channels and locate its messages per channel."""
+    """Register the chunk's schemas/channels and locate its messages per channel.
+
+    Runs of identical tick rows (the writer's fixed-size interleaved Message records) are
+    found with numpy: once a row's signature is known — learned from the records themselves
+    when a channel repeats — every following row that matches it header for header is taken
+    in one step as a strided segment; anything else (events, frames, schemas) goes through
+    the generic record loop.
+    """
     offs: dict[int, list[int]] = {}
     lens: dict[int, int] = {}
     pos, n = 0, len(data)
+    buf = np.frombuffer(data, dtype=np.uint8)
     unpack_rec = _REC_HDR.unpack_from
     unpack_msg = _MSG_HDR.unpack_from
     msg_op = int(Opcode.MESSAGE)
+    sig = scan.row_sig
+    expected = _row_expected(sig) if sig is not None else []
+    hist: list[tuple[int, int, int]] = []  # (pos, length, channel) of the current message run
+    tried = -1
+    parts: dict[int, list[_Part]] = {}  # this chunk's parts per channel, in file order
+
+    def flush(ch: int) -> None:  # pending generic offsets of ``ch`` become one part
+        lst = offs.pop(ch, None)
+        if lst:
+            part = _Part(data, np.asarray(lst, dtype=np.int64), 0, 0, len(lst), lens[ch])
+            parts.setdefault(ch, []).append(part)
+
     while pos < n:
         if pos + 9 > n:
             raise McapError("chunk ends inside a record header")
+        if sig is not None and not keep_raw and tried != pos and data[pos] == msg_op:
+            tried = pos
+            cnt = _match_rows(buf, pos, sig, expected)
+            if cnt > 0:
+                for off, ln, ch in sig[0]:
+                    flush(ch)
+                    part = _Part(data, None, pos + off + 9, sig[1], cnt, ln)
+                    parts.setdefault(ch, []).append(part)
+                pos += cnt * sig[1]
+                hist.clear()
+                continue
         op, ln = unpack_rec(data, pos)
         body = pos + 9
         end = body + ln
         if end > n:
             raise McapError("chunk record runs past the chunk end")
         if op == msg_op:
+            if body + 2 > end:
+                raise McapError("message record shorter than its header")
             ch = int.from_bytes(data[body : body + 2], "little")
+            if not keep_raw:
+                first = next((i for i, h in enumerate(hist) if h[2] == ch), -1)
+                if first >= 0:  # a channel repeats: the records since its last one are a row
+                    row = hist[first:]
+                    base = row[0][0]
+                    sig = (tuple((p - base, ln_, c) for p, ln_, c in row), pos - base)
+                    expected = _row_expected(sig)
+                    scan.row_sig = sig
+                    hist.clear()
+                    tried = -1
+                    continue  # retry this position as the start of a row
+                hist.append((pos, ln, ch))
             lst = offs.get(ch)
             if lst is None:
                 offs[ch] = lst = []
@@ -143,50 +247,88 @@ def _scan_chunk(scan: _Scan, data: bytes, keep_raw: bool) -> None:
             if keep_raw:
                 c, seq, lt, pt = unpack_msg(data, body)
                 scan.raw.append((c, seq, lt, pt, data[body + 22 : end]))
-        elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
-            s = ReadDataStream(BytesIO(data[body:end]))
-            if op == Opcode.SCHEMA:
-                rec = Schema.read(s)
-                scan.schemas[rec.id] = rec
-            else:
-                crec = Channel.read(s)
-                scan.channels[crec.id] = crec
+        else:
+            hist.clear()
+            if op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                s = ReadDataStream(BytesIO(data[body:end]))
+                if op == Opcode.SCHEMA:
+                    rec = Schema.read(s)
+                    scan.schemas[rec.id] = rec
+                else:
+                    crec = Channel.read(s)
+                    scan.channels[crec.id] = crec
         pos = end
-    for ch, lst in offs.items():
+    for ch in list(offs):
+        flush(ch)
+    for ch, lst in parts.items():
         if ch not in scan.channels:
             raise McapError(f"message on unknown channel id {ch}")
-        scan.parts.setdefault(ch, []).append((data, np.asarray(lst, dtype=np.int64), lens[ch]))
+        scan.parts.setdefault(ch, []).extend(lst)
+
+
+def _read_record(mv: memoryview, pos: int, n: int) -> tuple[int, int, int]:
+    """(opcode, body start, body end) of the top-level record at ``pos``."""
+    if pos + 9 > n:
+        raise EOFError(f"file ends inside a record header at byte {pos}")
+    op, ln = _REC_HDR.unpack_from(mv, pos)
+    end = pos + 9 + ln
+    if end > n:
+        raise EOFError(f"record (opcode {op:#x}) at byte {pos} runs past the end of the file")
+    return op, pos + 9, end
 
 
 def _scan(path: str | Path, keep_raw: bool = False) -> _Scan:
+    """One pass over the top-level records of the file, in memory: chunks are decompressed
+    and scanned, metadata/schemas/channels parsed, message indexes and summary skipped."""
     scan = _Scan()
     with _open_checked(path) as fh:
-        reader = StreamReader(fh, emit_chunks=True, record_size_limit=1 << 32)
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Chunk):
-                    data = _chunk_bytes(rec)
-                    _scan_chunk(scan, data, keep_raw)
-                    scan.chunks += 1
-                elif isinstance(rec, Metadata):
-                    scan.metadata[rec.name] = dict(rec.metadata)
-                elif isinstance(rec, Schema):
-                    scan.schemas.setdefault(rec.id, rec)
-                elif isinstance(rec, Channel):
-                    scan.channels.setdefault(rec.id, rec)
-                elif isinstance(rec, Footer):
-                    scan.complete = True
-        except Exception as err:  # EndOfFile, CRC, struct, decompression: stop at this record
-            scan.note = (
-                f"file ends or is damaged after {scan.chunks} complete chunk(s): "
-                f"{type(err).__name__}: {err}".rstrip(": ")
-            )
+        raw = fh.read()
+    mv = memoryview(raw)
+    n = len(raw)
+    pos = len(MCAP_MAGIC)
+    op_chunk, op_meta = int(Opcode.CHUNK), int(Opcode.METADATA)
+    op_schema, op_channel, op_footer = int(Opcode.SCHEMA), int(Opcode.CHANNEL), int(Opcode.FOOTER)
+    try:
+        while pos < n:
+            op, body, end = _read_record(mv, pos, n)
+            if op == op_chunk:
+                _, _, size, crc, clen = _CHUNK_HDR.unpack_from(mv, body)
+                p = body + _CHUNK_HDR.size
+                compression = str(mv[p : p + clen], "utf-8")
+                p += clen
+                (dlen,) = struct.unpack_from("<Q", mv, p)
+                p += 8
+                if p + dlen > end:
+                    raise McapError("chunk data runs past its record")
+                data = _decompress(compression, mv[p : p + dlen], size, crc)
+                _scan_chunk(scan, data, keep_raw)
+                scan.chunks += 1
+            elif op == op_meta:
+                rec = Metadata.read(ReadDataStream(BytesIO(mv[body:end])))
+                scan.metadata[rec.name] = dict(rec.metadata)
+            elif op == op_schema:
+                srec = Schema.read(ReadDataStream(BytesIO(mv[body:end])))
+                scan.schemas.setdefault(srec.id, srec)
+            elif op == op_channel:
+                crec = Channel.read(ReadDataStream(BytesIO(mv[body:end])))
+                scan.channels.setdefault(crec.id, crec)
+            elif op == op_footer:
+                scan.complete = True
+                break
+            pos = end
+    except Exception as err:  # EOF, CRC, struct, decompression: stop at this record
+        scan.note = (
+            f"file ends or is damaged after {scan.chunks} complete chunk(s): "
+            f"{type(err).__name__}: {err}".rstrip(": ")
+        )
+    finally:
+        mv.release()
     if not scan.complete and not scan.note:
         scan.note = f"no footer after {scan.chunks} chunk(s)"
     return scan
 
 
-def _gather(parts: list[tuple[bytes, np.ndarray, int]], dtype: np.dtype, what: str) -> np.ndarray:
+def _gather(parts: list[_Part], dtype: np.dtype, what: str) -> np.ndarray:
     """Decode fixed-length message bodies of one channel into one structured array."""
     body = np.dtype(
         {
@@ -194,19 +336,84 @@ def _gather(parts: list[tuple[bytes, np.ndarray, int]], dtype: np.dtype, what: s
             "formats": ["<u2", "<u4", "<u8", "<u8", (np.void, dtype.itemsize)],
         }
     )
+    size = body.itemsize
     out = []
-    for data, offsets, ln in parts:
-        if ln != 22 + dtype.itemsize:
+    for part in parts:
+        if part.length != 22 + dtype.itemsize:
             raise LogFormatError(
-                f"{what}: message length {ln - 22 if ln >= 0 else 'varies'} bytes, "
+                f"{what}: message length "
+                f"{part.length - 22 if part.length >= 0 else 'varies'} bytes, "
                 f"the layout expects {dtype.itemsize}"
             )
-        buf = np.frombuffer(data, dtype=np.uint8)
-        idx = offsets[:, None] + np.arange(body.itemsize, dtype=np.int64)[None, :]
-        out.append(buf[idx].reshape(-1).view(body))
+        buf = np.frombuffer(part.data, dtype=np.uint8)
+        if part.offsets is None:  # a run of rows: bodies every ``stride`` bytes
+            rows = np.lib.stride_tricks.as_strided(
+                buf[part.first :],
+                shape=(part.count, size),
+                strides=(part.stride, 1),
+                writeable=False,
+            )
+            out.append(rows)
+        else:
+            idx = part.offsets[:, None] + np.arange(size, dtype=np.int64)[None, :]
+            out.append(buf[idx])
     if not out:
         return np.empty(0, dtype=body)
-    return np.concatenate(out)
+    return np.ascontiguousarray(np.concatenate(out)).reshape(-1).view(body)
+
+
+def _decode(parts: list[_Part], topic: Topic, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """One fixed-layout channel: (``Topic.dtype()`` array, log_time min/max array).
+
+    A strided part is viewed in place as a structured array over the chunk bytes (the CDR
+    payload after its 4-byte header is exactly ``Topic.dtype()``), so the concatenation is the
+    only copy; log_time is only reduced to its minimum and maximum.
+    """
+    dt = topic.dtype()
+    cdr = cdr_dtype(topic)
+    skip = 22 + 4  # message header (channel, sequence, log/publish time) + CDR header
+    views: list[np.ndarray] = []
+    lts: list[int] = []
+    for part in parts:
+        if part.length != 22 + cdr.itemsize:
+            raise LogFormatError(
+                f"{what}: message length "
+                f"{part.length - 22 if part.length >= 0 else 'varies'} bytes, "
+                f"the layout expects {cdr.itemsize}"
+            )
+        if part.count == 0:
+            continue
+        if part.offsets is None:
+            v = np.ndarray(
+                (part.count, dt.itemsize),
+                np.uint8,
+                buffer=part.data,
+                offset=part.first + skip,
+                strides=(part.stride, 1),
+            )
+            lt = np.ndarray(
+                (part.count,),
+                "<u8",
+                buffer=part.data,
+                offset=part.first + 6,
+                strides=(part.stride,),
+            )
+        else:
+            m = _gather([part], cdr, what)
+            v = np.frombuffer(_packed_fields(m, cdr, dt), dtype=np.uint8).reshape(-1, dt.itemsize)
+            lt = m["_lt"]
+        views.append(v)
+        lts.extend((int(lt.min()), int(lt.max())))
+    if not views:
+        return np.empty(0, dtype=dt), np.asarray(lts, dtype=np.uint64)
+    arr = np.concatenate(views).reshape(-1).view(dt)  # bytes: one row-wise copy
+    return arr, np.asarray(lts, dtype=np.uint64)
+
+
+def _packed_fields(m: np.ndarray, cdr: np.dtype, dt: np.dtype) -> bytes:
+    """The packed ``dt`` bytes of gathered messages ``m`` (payload minus its CDR header)."""
+    raw = m["_payload"].copy().view(np.uint8).reshape(m.shape[0], cdr.itemsize)
+    return np.ascontiguousarray(raw[:, 4:]).tobytes()
 
 
 def _layout_from_metadata(scan: _Scan, path: str | Path) -> tuple[RecordLayout, int]:
@@ -264,17 +471,14 @@ def read_log(path: str | Path) -> LogData:
                     f"{path}: topic {ch.topic} has schema {sch.name!r}, "
                     f"the layout says {topic.schema_name!r}"
                 )
-            msgs = _gather(parts, cdr_dtype(topic), f"{path}: {ch.topic}")
-            payload = msgs["_payload"].copy().view(cdr_dtype(topic))
-            arr = np.empty(payload.shape[0], dtype=topic.dtype())
-            for n in arr.dtype.names or ():
-                arr[n] = payload[n]
+            arr, lt = _decode(parts, topic, f"{path}: {ch.topic}")
             topics[ch.topic] = arr
-            lt = msgs["_lt"]
+            n_msgs = int(arr.shape[0])
         else:
             lt_list = []
-            for data, offsets, _ in parts:
-                for off in offsets.tolist():
+            for part in parts:
+                data = part.data
+                for off in part.body_offsets().tolist():
                     _, _, lt_i, _ = _MSG_HDR.unpack_from(data, off)
                     lt_list.append(lt_i)
                     if ch.topic == TOPIC_EVENTS:
@@ -286,7 +490,8 @@ def read_log(path: str | Path) -> LogData:
                                 f"{path}: an /events message is not valid JSON ({err})"
                             ) from err
             lt = np.asarray(lt_list, dtype=np.uint64)
-        counts[ch.topic] = counts.get(ch.topic, 0) + int(lt.shape[0])
+            n_msgs = int(lt.shape[0])
+        counts[ch.topic] = counts.get(ch.topic, 0) + n_msgs
         if lt.shape[0]:
             lo, hi = int(lt.min()), int(lt.max())
             t0 = lo if t0 is None else min(t0, lo)
