@@ -45,8 +45,11 @@ off, saturation...). :class:`TickCounter` counts the controller side (``control_
 decode with atan2 and the observer, the trajectory, the DAC encode) and the law separately,
 for one tick at a time. Speed-up, exact: the count vector of a tick is a function of its
 control-flow *path* only, and the path is a function of the *signature* = the ordered outcomes
-of every float comparison, ``isfinite`` and truth test plus the values of every float→int
-conversion (all integers in a law derive from those, from constants and from array shapes).
+of every float comparison, ``isfinite`` and truth test, plus the outcomes of every comparison
+on an integer derived from a float (``floor``/``int`` return a tainted :class:`CInt` whose
+arithmetic results stay tainted) and the bounds of every ``range`` over such integers. Every
+other integer in a law is a constant, an array shape or a loop index fixed by those bounds, so
+equal signatures mean equal paths and equal counts.
 Each tick is run once with ``CNum`` counting and no tracing (cheap) to get its float counts
 and signature; the traced opcode counts are taken from a cache keyed by the signature, and a
 tick with a new signature is re-run traced (on a fresh copy of the pre-tick state) to fill the

@@ -179,6 +179,7 @@ def bench_steps(
         "repeats": repeats,
         "laws": {},
     }
+    work_only = HostCriterion(criterion.work_fraction, max_overrun_fraction=1.0)
     try:
         rows: dict[str, list[list[dict[str, Any]]]] = {law: [] for law in laws}
         if seconds > 0:
@@ -197,6 +198,13 @@ def bench_steps(
                 "host_runs": rows[law],
                 "host_step_s_per_repeat": steps,
                 "host_step_s": _worst_step(steps) if steps else None,
+                # the same ladder judged on the work alone: the law's cost without the host's
+                # scheduling noise (overruns here come from wake-up lateness, see the rows)
+                "host_step_work_only_s": _worst_step(
+                    [achievable_host_step(rr, work_only) for rr in rows[law]]
+                )
+                if rows[law]
+                else None,
             }
             if target_seconds >= 0:
                 if progress:
@@ -236,10 +244,11 @@ def format_table(res: dict[str, Any]) -> str:
         f"host criterion: {res['criterion']}; ladder "
         f"{', '.join(_ms(p) for p in res['ladder_s'])} ms, {res['seconds_per_rung']:g} s per rung, "
         f"{res['repeats']} repeats; execution times at the {REPORT_PERIOD_S * 1e3:g} ms rung, "
-        "min..max over repeats",
+        "min..max over repeats; work-only = the same criterion without the overrun limit",
         "",
-        f"{'law':<17}{'compute µs med/p99/p99.9/max':>34}{'work p99.9 µs':>16}"
-        f"{'host ms':>13}{'target µs R64/R32':>20}{'target ms':>11}{'thesis ms':>11}",
+        f"{'law':<17}{'host ms':>14}{'work-only':>10}{'target µs R64/R32':>19}"
+        f"{'target ms R64/R32':>19}{'thesis ms':>10}   host µs at the rung: compute "
+        "median/p99/p99.9/max, work p99.9",
     ]
     for law, e in res["laws"].items():
         reps = [_report_row(rr) for rr in e["host_runs"]]
@@ -251,17 +260,10 @@ def format_table(res: dict[str, Any]) -> str:
                 if not v:
                     return "-"
                 lo, hi = min(v), max(v)
-                return f"{lo:.1f}" if abs(hi - lo) < 0.05 else f"{lo:.1f}..{hi:.1f}"
+                return f"{lo:.0f}" if abs(hi - lo) < 0.5 else f"{lo:.0f}..{hi:.0f}"
 
-            comp = "/".join(
-                span(k)
-                for k in (
-                    "compute_median_us",
-                    "compute_p99_us",
-                    "compute_p999_us",
-                    "compute_max_us",
-                )
-            )
+            keys = ("compute_median_us", "compute_p99_us", "compute_p999_us", "compute_max_us")
+            comp = "/".join(span(k) for k in keys)
             work = span("work_p999_us")
         else:
             comp, work = "-", "-"
@@ -276,8 +278,8 @@ def format_table(res: dict[str, Any]) -> str:
         else:
             tus, tstep = "-", "-"
         lines.append(
-            f"{law:<17}{comp:>34}{work:>16}{host:>13}{tus:>20}{tstep:>11}"
-            f"{_ms(e['thesis_step_s']):>11}"
+            f"{law:<17}{host:>14}{_ms(e.get('host_step_work_only_s')):>10}{tus:>19}{tstep:>19}"
+            f"{_ms(e['thesis_step_s']):>10}   {comp}, {work}"
         )
     tg0 = next((e["target"] for e in res["laws"].values() if e.get("target")), None)
     if tg0:
