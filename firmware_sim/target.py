@@ -38,7 +38,6 @@ nobody called it, the first ``sleep_until`` binds to the ``FixedPeriodLoop`` tha
 from __future__ import annotations
 
 import dataclasses
-import sys
 from typing import Any
 
 import numpy as np
@@ -77,6 +76,7 @@ class TransputerClock:
     """Target time of the simulated transputer board, in ns (virtual)."""
 
     virtual = True
+    label = "transputer"  # the summary's clock name
 
     def __init__(
         self,
@@ -134,14 +134,6 @@ class TransputerClock:
         self.counter = TickCounter(loop.law_step, layout.width, self._ctrl_off, self._n_out)
         self._pre = [a.copy() for a in (loop.lp, loop.ls, loop.cp, loop.cs)]
 
-    def _autobind(self) -> None:
-        from rtctl.loop import FixedPeriodLoop
-
-        caller = sys._getframe(2).f_locals.get("self")
-        if not isinstance(caller, FixedPeriodLoop):
-            raise RtctlError("TransputerClock is not bound: call clock.bind(loop) first")
-        self.bind(caller)
-
     # ------------------------------------------------------------------ clock interface
     def now_ns(self) -> int:
         return self._now
@@ -151,7 +143,7 @@ class TransputerClock:
 
     def sleep_until(self, t_ns: int) -> int:
         if self.loop is None:
-            self._autobind()
+            raise RtctlError("TransputerClock is not bound: rtctl.run binds it to the loop")
         if t_ns > self._now:
             self._now = t_ns
         self._deadline = t_ns
@@ -348,7 +340,4 @@ def run_on_target(
     if cfg.loop.clock != "lockstep":
         cfg = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, clock="lockstep"))
     clock = make_target_clock(cfg, model, count_every=count_every, **model_overrides)
-    res = run(cfg, clock=clock, sink=sink, log_path=log_path, law=law)
-    res.summary["target"] = clock.summary()
-    res.summary["clock"] = "transputer"
-    return res
+    return run(cfg, clock=clock, sink=sink, log_path=log_path, law=law)

@@ -73,6 +73,21 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--load-weights", metavar="FILE", help="start from learned weights (fel)")
     p.add_argument("--save-weights", metavar="FILE", help="save the learned weights after the run")
+    t = p.add_argument_group("simulated transputer target (firmware_sim.target)")
+    t.add_argument(
+        "--target",
+        choices=("host", "transputer"),
+        default="host",
+        help="transputer: run the law on the simulated T805 board, its modelled cycles charged "
+        "against the period in target time (default host)",
+    )
+    t.add_argument(
+        "--target-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a TransputerModel field, e.g. --target-set clock_mhz=20 (repeatable)",
+    )
     g = p.add_argument_group("drive link (hal can / serial)")
     g.add_argument(
         "--interface", help="python-can interface: socketcan, slcan, virtual, udp_multicast"
@@ -185,8 +200,19 @@ def print_summary(s: dict[str, Any]) -> None:
     if s.get("scheduling"):
         sc = s["scheduling"]
         print(f"  scheduling: fifo={sc['fifo']} cpu={sc['cpu']} " + "; ".join(sc["messages"]))
+    if s.get("target"):
+        print_target(s["target"])
     if s.get("log"):
         print(f"  log: {s['log']}")
+
+
+def print_target(t: dict[str, Any]) -> None:
+    """The simulated transputer target's accounting (firmware_sim.target summary)."""
+    keys = [k for k in t if not isinstance(t[k], dict | list)]
+    print("  transputer target: " + "   ".join(f"{k} {_fmt(t[k])}" for k in keys[:12]))
+    for k, v in t.items():
+        if isinstance(v, dict):
+            print(f"    {k}: " + ", ".join(f"{a}={_fmt(b)}" for a, b in list(v.items())[:10]))
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -197,7 +223,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     law = LawInstance.build(cfg)
     if args.load_weights:
         law.load_learned(args.load_weights)
-    result = run(cfg, law=law)
+    if args.target == "transputer":
+        from firmware_sim.target import run_on_target
+
+        over = {}
+        for item in args.target_set:
+            key, sep, value = item.partition("=")
+            if not sep:
+                raise RtctlError(f"--target-set {item!r}: expected KEY=VALUE")
+            over[key.strip()] = parse_value(value.strip())
+        result = run_on_target(cfg, law=law, **over)
+    else:
+        result = run(cfg, law=law)
     if args.save_weights:
         law.save_learned(args.save_weights)
     s = result.summary

@@ -168,6 +168,8 @@ def run(
         capacity,
         tick_fn=tick_fn,
     )
+    if hasattr(clock, "bind"):  # a clock that models the target needs the loop's arrays
+        clock.bind(loop)
     hal.event_log = loop.event
     if hal.link:
         hal.frame_log = loop.frame
@@ -230,6 +232,9 @@ def run(
         last_tick = int(loop.stats.tick[ticks_done - 1]) if ticks_done else 0
         loop.event(last_tick, Ev.RUN_STOP, ticks_done, float(loop.stop_reason))
         summary = summarize(cfg, loop, hal, rep_bounds, path, sched, wall)
+        if hasattr(clock, "summary"):  # a modelled target reports its own accounting
+            summary["clock"] = getattr(clock, "label", summary["clock"])
+            summary["target"] = clock.summary()
         if writer is not None:
             res = writer.finish(summary, timeout=60.0)
             summary["log_messages"] = getattr(res, "messages", None)
