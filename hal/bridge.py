@@ -475,7 +475,7 @@ class BridgeHal(Hal):
                 d = 1
             else:
                 c["lost"] += d - 1
-            if self._fresh:
+            if self._fresh and self.state is State.ENABLED:  # not the samples after the run
                 c["skipped"] += 1
             self._n += d
         self._raw = m.counter

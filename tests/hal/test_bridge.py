@@ -121,7 +121,7 @@ def test_lockstep_pid_move_matches_sim(kind, sim_reference):
     assert s["stop_reason"] == "completed", s
     assert s["ticks"] == cfg.ticks_per_repetition
     st = s["hal_stats"]
-    assert st["lost"] == st["duplicated"] == st["late"] == st["skipped"] == 0
+    assert (st["lost"], st["duplicated"], st["late"], st["skipped"]) == (0, 0, 0, 0), st
     assert st["no_data"] == 0 and st["write_errors"] == 0
     assert ld.drive.counters.accepted >= s["ticks"]
     assert ld.drive.counters.rejected_cmds == 0 and ld.drive.counters.lost == 0
