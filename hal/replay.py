@@ -43,6 +43,14 @@ def _load(path: str) -> Any:
     return read_log(path)
 
 
+_STATUSES = {int(s): s for s in Status}
+
+
+def _status(s: int) -> Status:
+    """The Status of a logged code (an unknown code reads as ERROR)."""
+    return _STATUSES.get(int(s), Status.ERROR)
+
+
 class _Cursor:
     """Row of a tick in a sorted tick list; O(1) when ticks are asked for in order."""
 
@@ -97,15 +105,22 @@ class ReplayHal(Hal):
         cmd = log.topics.get(TOPIC_COMMAND)
         self.write_status: list[int] = [int(Status.OK)] * len(self.read_status)
         if cmd is not None and cmd.shape[0]:
-            by_tick = dict(zip(cmd["tick"].tolist(), cmd["status"].tolist(), strict=True))
-            self.write_status = [by_tick.get(t, int(Status.OK)) for t in self.ticks.tolist()]
+            ct = cmd["tick"].astype(np.int64)
+            if ct.shape == self.ticks.shape and np.array_equal(ct, self.ticks):
+                self.write_status = cmd["status"].astype(np.int64).tolist()
+            else:  # topics of different lengths (a damaged log): join on tick
+                j = np.clip(np.searchsorted(ct, self.ticks), 0, ct.shape[0] - 1)
+                ws = np.where(ct[j] == self.ticks, cmd["status"][j], int(Status.OK))
+                self.write_status = ws.astype(np.int64).tolist()
         #: DAC code written at each logged tick's row (-1: none written)
         self.codes = np.full(self.ticks.shape[0], -1, np.int64)
         #: (tick, code) of writes at ticks without a logged row (stops, disable, tick -1)
         self.other_writes: list[tuple[int, int]] = []
         self._cursor = _Cursor(self.ticks)
         self._row = -1
-        self._statuses = [Status(s) for s in range(max(Status) + 1)]
+        self._row_tick = -1
+        self._read_st = [_status(s) for s in self.read_status]
+        self._write_st = [_status(s) for s in self.write_status]
 
     @classmethod
     def validate_options(cls, options: dict[str, Any]) -> dict[str, Any]:
@@ -129,25 +144,26 @@ class ReplayHal(Hal):
     def reset_rig(self) -> None:
         """Nothing to reset: the next repetition's samples are in the log."""
 
-    def _status(self, s: int) -> Status:
-        try:
-            return self._statuses[s]
-        except IndexError:
-            return Status.ERROR
-
     def _read(self, sample: np.ndarray, tick: int) -> Status:
-        i = self._cursor.row(tick)
+        cur = self._cursor
+        i = cur.next
+        if i < cur.n and cur.ticks[i] == tick:  # the usual case: the next logged tick
+            cur.next = i + 1
+        else:
+            i = cur.row(tick)
         self._row = i
         if i < 0:
             return Status.FAULT  # past the recorded data: stop with zero torque
+        self._row_tick = tick
         sample[:] = self.samples[i]
-        return self._status(self.read_status[i])
+        return self._read_st[i]
 
     def _write(self, code: int, tick: int) -> Status:
         i = self._row
-        if i >= 0 and tick >= 0 and self.ticks[i] == tick and self.codes[i] < 0:
+        if i >= 0 and tick == self._row_tick:
+            self._row = -1  # later writes at this tick (a stop's zero) are out of band
             self.codes[i] = code
-            return self._status(self.write_status[i])
+            return self._write_st[i]
         self.other_writes.append((tick, code))
         return Status.OK
 
@@ -206,6 +222,7 @@ class ReplayClock:
         self._wake: list[int] = wake.tolist()
         self._done: list[int] = done.tolist()
         self._cursor = _Cursor(ticks)
+        self._i = -1
         self._now = 0
 
     def start(self) -> None:
@@ -218,7 +235,14 @@ class ReplayClock:
 
     def sleep_until(self, t_ns: int) -> int:
         """The logged wake time of the tick whose deadline is ``t_ns`` (at least ``t_ns``)."""
-        i = self._cursor.row(t_ns // self.period_ns)
+        tick = t_ns // self.period_ns
+        cur = self._cursor
+        i = cur.next
+        if i < cur.n and cur.ticks[i] == tick:
+            cur.next = i + 1
+        else:
+            i = cur.row(tick)
+        self._i = i
         w = self._wake[i] if i >= 0 else t_ns
         if w < t_ns:
             w = t_ns
@@ -229,9 +253,11 @@ class ReplayClock:
     def work_done(self, tick: int) -> int:
         """Schedule time at the end of ``tick``'s work: lands the skip policy on the next
         logged tick (``done // period + 1``)."""
-        i = self._cursor.row(tick)
-        if i < 0:
-            return self._now
+        i = self._i
+        if i < 0 or self._cursor.ticks[i] != tick:
+            i = self._cursor.row(tick)
+            if i < 0:
+                return self._now
         self._now = self._done[i]
         return self._now
 

@@ -35,11 +35,13 @@ import numpy as np
 from rtctl.config import RunConfig, make_config, parse_value, set_dotted
 from rtctl.errors import ConfigError, LogFormatError, RtctlError
 from rtctl.record import (
+    KIND_TICK,
     TOPIC_COMMAND,
     TOPIC_CTRL,
     TOPIC_PLANT,
     TOPIC_SAMPLE,
     TOPIC_TIMING,
+    W_KIND,
     W_TICK,
 )
 from rtctl.recorder.reader import LogData, read_log
@@ -148,18 +150,21 @@ def replay(log: LogData, cfg: RunConfig | None = None) -> ReplayResult:
     n_logged = int(log.topics[TOPIC_SAMPLE].shape[0])
     sink = MemorySink(layout.width, capacity=n_logged + 64)
     res = run(cfg, hal=hal, clock=clock, sink=sink)
-    recs = sink.ticks()
-    # a tick past the recorded data reads as FAULT and stops the loop; it is not a replayed tick
+    recs = sink.records[: sink.count]
+    # tick records only; a tick past the recorded data reads as FAULT and stops the loop: it is
+    # not a replayed tick
     last = int(log.topics[TOPIC_SAMPLE]["tick"][-1])
-    recs = recs[recs[:, W_TICK] <= last]
+    rows = np.flatnonzero((recs[:, W_KIND] == KIND_TICK) & (recs[:, W_TICK] <= last))
     topics: dict[str, dict[str, np.ndarray]] = {}
+    tick_col = recs[rows, W_TICK].astype(np.int64)
     for t in layout.topics:
-        cols: dict[str, np.ndarray] = {"tick": recs[:, W_TICK].astype(np.int64)}
+        cols: dict[str, np.ndarray] = {"tick": tick_col}
         for i, (name, kind) in enumerate(t.fields):
-            col = recs[:, t.offset + i]
-            cols[name] = col.astype(np.int64) if kind == "i8" else col.copy()
+            col = recs[rows, t.offset + i]
+            cols[name] = col.astype(np.int64) if kind == "i8" else col
         topics[t.name] = cols
-    return ReplayResult(cfg=cfg, topics=topics, summary=res.summary, ticks=int(recs.shape[0]))
+    del sink
+    return ReplayResult(cfg=cfg, topics=topics, summary=res.summary, ticks=int(rows.shape[0]))
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> np.ndarray:
