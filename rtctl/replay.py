@@ -341,6 +341,14 @@ def _tracking(log: LogData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     return ctrl["tick"][:n], e, ev, cmd["torque"][:n].astype(np.float64), src
 
 
+def _missed(ticks: np.ndarray) -> np.ndarray:
+    """Periods skipped before each logged tick (from the gaps in the tick sequence)."""
+    out = np.zeros(ticks.shape[0], np.int64)
+    if ticks.shape[0] > 1:
+        out[1:] = np.maximum(np.diff(ticks.astype(np.int64)) - 1, 0)
+    return out
+
+
 def story(log: LogData) -> dict[str, Any]:
     """Everything ``rtctl replay`` prints, as one JSON-friendly dict."""
     from rtctl.run import tracking_metrics
@@ -389,9 +397,9 @@ def story(log: LogData) -> dict[str, Any]:
             name: distribution(tim[name + "_ns"][sl])
             for name in ("lateness", "read", "compute", "write", "log", "work")
         }
-        missed = tim["missed"]
-        out["missed_periods"] = int(missed.sum())
-        out["ticks_after_skip"] = int(np.count_nonzero(missed))
+    gaps = _missed(smp["tick"])
+    out["missed_periods"] = int(gaps.sum())
+    out["ticks_after_skip"] = int(np.count_nonzero(gaps))
     evcounts: dict[str, int] = {}
     for e_ in log.events:
         k = str(e_.get("event", "?"))
@@ -652,7 +660,8 @@ def make_figures(log: LogData, directory: str | Path, cmp_: Comparison | None = 
 
         fig, ax = plt.subplots(figsize=(9, 3.5))
         tt = (tim["deadline_ns"] - tim["deadline_ns"][0]) * 1e-9
-        ax.plot(tt, np.cumsum(tim["missed"]), lw=1.0, label="missed periods (cumulative)")
+        gaps = _missed(tim["tick"])
+        ax.plot(tt, np.cumsum(gaps), lw=1.0, label="missed periods (cumulative)")
         ov = [e_ for e_ in log.events if e_.get("event") == "overrun"]
         if ov:
             ax.scatter(

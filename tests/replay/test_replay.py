@@ -48,6 +48,9 @@ def test_skipped_ticks_replay_the_same_schedule(tmp_path):
     res = check(log)
     assert res.ok, res.first_divergence
     assert res.identical_ticks == len(ticks) == s["ticks"]
+    st = story(log)
+    assert st["missed_periods"] == s["missed_periods"]
+    assert st["overruns"] == s["overruns"]
 
 
 def test_altered_command_fails_at_that_tick(tmp_path, capsys):
