@@ -173,3 +173,34 @@ def test_other_controller_side_by_side(tmp_path, capsys):
     assert "side by side" in out and "rms difference" in out
     names = {p.name for p in figs.iterdir()}
     assert "compare.png" in names and "tracking.png" in names and "timing.png" in names
+
+
+def test_registry_backend_serves_the_logged_samples(tmp_path):
+    import hal as hal_registry
+    from rtctl.replay import config_of
+
+    path = tmp_path / "r.mcap"
+    logged_run(path, "pid", 0.5)
+    cfg = config_of(load(path))
+    cls = hal_registry.get_backend("replay")
+    h = cls({"path": str(path)}, cfg.rig, cfg.period)
+    assert h.name == "replay" and h.can_reset and not h.has_truth
+    smp = read_log(path).topics[TOPIC_SAMPLE]
+    buf = np.zeros(5, np.int64)
+    from hal.base import Status
+
+    class _Clock:
+        virtual = True
+
+        def now_ns(self) -> int:
+            return 0
+
+    with h:
+        h.open(_Clock())
+        h.enable()
+        assert h.read(buf, 5) == Status.OK
+        assert buf.tolist() == [
+            int(smp[f][5]) for f in ("seq", "t_ns", "sin_code", "cos_code", "adc_clipped")
+        ]
+        assert h.write(2048, 5) == Status.OK and h.codes[5] == 2048
+        assert h.read(buf, 10**6) == Status.FAULT  # past the recorded data
