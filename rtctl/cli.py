@@ -29,7 +29,17 @@ EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_FAULT = 3
 
-HAL_OPTION_FLAGS = ("interface", "channel", "bitrate", "port", "baudrate", "node", "pace")
+HAL_OPTION_FLAGS = (
+    "interface",
+    "channel",
+    "bitrate",
+    "port",
+    "baudrate",
+    "node",
+    "host",
+    "udp_port",
+    "pace",
+)
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
@@ -96,7 +106,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--bitrate", type=int, help="CAN bitrate, bit/s")
     g.add_argument("--port", help="serial port (device or pty)")
     g.add_argument("--baudrate", type=int, help="serial baud rate")
-    g.add_argument("--node", type=int, help="drive node id")
+    g.add_argument("--node", type=int, help="drive node id (default 1)")
+    g.add_argument("--host-node", dest="host", type=int, help="this host's node id (default 62)")
+    g.add_argument("--udp-port", dest="udp_port", type=int, help="udp_multicast port")
     g.add_argument("--pace", choices=("drive", "host"), help="who paces the loop over a link")
 
 

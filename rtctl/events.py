@@ -10,19 +10,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+from hal.protocol import DriveFault, DriveState
+
 
 class Ev(IntEnum):
     RUN_START = 1  # a0 period_ns, a1 ticks planned
     RUN_STOP = 2  # a0 ticks run, a1 StopReason
     REPETITION_START = 3  # a0 repetition index
     OVERRUN = 4  # a0 overruns since the last report, a1 missed periods since, a2 worst work_ns
-    FAULT = 5  # a0 FaultCode, a1 detail value
+    FAULT = 5  # a0 FaultCode, a1 detail (for DRIVE_FAULT: the hal.protocol.DriveFault number)
     POLICY_ACTION = 6  # a0 PolicyAction, a1 periods involved
     DAC_SATURATION = 7  # a0 saturated ticks since the last report
     ADC_CLIP = 8  # a0 clipped samples since the last report
     LOG_DROP = 9  # a0 records dropped since the last report, a1 total
     HAL_STATUS = 10  # a0 hal.base.Status, a1 count since the last report
-    DRIVE_STATE = 11  # a0 old state, a1 new state, a2 fault code
+    DRIVE_STATE = 11  # a0 old state, a1 new state, a2 hal.protocol.DriveFault
     LINK_STATS = 12  # a0 lost, a1 duplicated, a2 late, a3 crc errors (totals)
     SCHEDULING = 13  # a0 1 if SCHED_FIFO active, a1 priority, a2 pinned CPU (-1 none)
     WRITER_NOTE = 14  # a0 WriterNote
@@ -83,7 +85,7 @@ ARG_NAMES: dict[Ev, tuple[str, ...]] = {
     Ev.ADC_CLIP: ("count",),
     Ev.LOG_DROP: ("dropped", "total"),
     Ev.HAL_STATUS: ("status", "count"),
-    Ev.DRIVE_STATE: ("old", "new", "fault"),
+    Ev.DRIVE_STATE: ("old", "new", "drive_fault"),
     Ev.LINK_STATS: ("lost", "duplicated", "late", "crc_errors"),
     Ev.SCHEDULING: ("fifo", "priority", "cpu"),
     Ev.WRITER_NOTE: ("note",),
@@ -92,6 +94,9 @@ ARG_NAMES: dict[Ev, tuple[str, ...]] = {
 ENUM_ARGS: dict[str, type[IntEnum]] = {
     "reason": StopReason,
     "fault": FaultCode,
+    "drive_fault": DriveFault,
+    "old": DriveState,
+    "new": DriveState,
     "action": PolicyAction,
     "note": WriterNote,
 }

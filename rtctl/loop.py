@@ -17,9 +17,10 @@ work ends later than ``t_k + overrun_fraction * period`` in schedule time. Overr
 - ``catch-up``: every tick runs; late ticks run back to back until the schedule is met again
   (LinuxCNC's behaviour).
 - device-paced backends (``hal.paces_loop``, e.g. a drive streaming samples): the loop does not
-  sleep; ``read()`` blocks until the device's next sample, which starts the tick. Overruns are
-  measured against the period from that sample's arrival; the device's sample counter shows any
-  sample the host missed.
+  sleep; ``read()`` blocks until the device's next sample, which starts the tick (the wait is
+  not work: ``read_ns`` is 0 and lateness is 0 by definition). Overruns are measured against the
+  period from that sample's arrival; the device's sample counter shows any sample the host
+  missed.
 - ``fault``: like ``skip``, plus a leaky bucket (+1 per overrunning tick, -1 per good tick, never
   below 0, after OROCOS RTT); when it reaches ``fault_threshold`` the run stops with zero torque.
 
@@ -155,6 +156,7 @@ def assemble_tick(
     t_c: int,
     t_d: int,
     last_log: int,
+    missed: int,
 ) -> None:
     """Fill tick k's record (all but the controller's part) and its row of statistics.
 
@@ -190,6 +192,7 @@ def assemble_tick(
     rec[to + 5] = t_d - t_c
     rec[to + 6] = last_log
     rec[to + 7] = t_d - t_a
+    rec[to + 8] = missed
     if i < ints.shape[1]:
         ints[ST_TICK, i] = k
         ints[ST_LATENESS, i] = wake - deadline
@@ -276,6 +279,7 @@ class FixedPeriodLoop:
             0,
             0,
             0.0,
+            0,
             0,
             0,
             0,
@@ -374,6 +378,7 @@ class FixedPeriodLoop:
         FAULT = Status.FAULT
         pend = self._pending
         paced_by_device = hal.paces_loop
+        missed_before = 0  # periods skipped just before the next tick (/loop/timing.missed)
         bad_run = 0
         k = k_start
         end = k_start + n
@@ -381,16 +386,20 @@ class FixedPeriodLoop:
             if self.stop_requested:
                 self._stop(k, StopReason.INTERRUPTED, FaultCode.INTERRUPTED)
                 return False
-            deadline = k * P
             if paced_by_device:
-                # the device's sample is the tick: read() blocks until it arrives
+                # the device's sample is the tick: read() blocks until it arrives, and the
+                # tick (deadline, wake, work) starts when it has; the wait is not work
+                st = hal.read(sample, k)
+                t_a = perf()
+                t_b = t_a
                 wake = clock.now_ns()
                 deadline = wake
             else:
+                deadline = k * P
                 wake = clock.sleep_until(deadline)
-            t_a = perf()
-            st = hal.read(sample, k)
-            t_b = perf()
+                t_a = perf()
+                st = hal.read(sample, k)
+                t_b = perf()
             if st == OK:
                 bad_run = 0
                 if move_t0_ns < 0:
@@ -445,7 +454,9 @@ class FixedPeriodLoop:
                 t_c,
                 t_d,
                 self._last_log_ns,
+                missed_before,
             )
+            missed_before = 0
             if stats.n < stats.capacity:
                 stats.n += 1
             if sample[SMP_CLIPPED]:
@@ -497,6 +508,7 @@ class FixedPeriodLoop:
                 if skipped > 0:
                     ctr.missed += skipped
                     pend["missed"] += skipped
+                    missed_before = skipped
             k = k_next
             if deadline >= self._warn_next_ns and (
                 pend["overruns"] or pend["sat"] or pend["clip"] or pend["drop"]

@@ -232,3 +232,14 @@ def test_nan_from_plant_faults_to_zero_torque():
     faults = [e for e in sink.events() if int(e[3]) == Ev.FAULT]
     assert int(faults[-1][4]) == FaultCode.NONFINITE_PLANT
     assert hal.state.name == "CLOSED"
+
+
+def test_missed_periods_are_logged_on_the_next_tick():
+    cfg = make_config({"controller": "pid", "duration_s": 0.2, "loop": {"policy": "skip"}})
+    clock = ScriptedClock(slow_ticks(lambda k: k == 50, cfg.period_ns, 3.5))
+    res, sink = run_mem(cfg, clock=clock)
+    r = sink.ticks()
+    missed = r[:, res.layout.offset(TOPIC_TIMING, "missed")]
+    ticks = r[:, W_TICK].astype(int)
+    assert missed.sum() == res.summary["missed_periods"] == 3
+    assert missed[ticks == 54][0] == 3 and np.count_nonzero(missed) == 1
