@@ -222,8 +222,7 @@ def run(
             loop.fault = FaultCode.HAL_ERROR
     finally:
         wall = time.perf_counter() - t_wall0
-        hal.write(hal.zero_code, -1)
-        hal.close()
+        hal.close()  # disable() first: zero torque is written while the backend is still enabled
         if sched is not None:
             restore_scheduling()
         for sig, h in old_handlers.items():
