@@ -154,6 +154,12 @@ class Hal(ABC):
         """Put the rig back at its start state (only where ``can_reset``)."""
         raise HalOperationError(f"{self.name}: this backend cannot reset the rig")
 
+    def warm(self, tick: int) -> None:
+        """Dry-run the read/write path on scratch data, without I/O or side effects, so the next
+        real tick finds its code and data in cache (called just before a realtime deadline).
+        Backends whose path is I/O-bound may leave this a no-op."""
+        return None
+
     def stats(self) -> dict[str, int]:
         """Link and error counters (for the summary and /events)."""
         return dict(self.counters)

@@ -20,6 +20,7 @@ from hal.base import SMP_CLIPPED, SMP_COS, SMP_SEQ, SMP_SIN, SMP_T_NS, Clock, Ha
 from rtctl.errors import ConfigError
 from rtctl.rig import (
     RS_CLIPS,
+    RS_CODE,
     RS_LIMITED,
     RS_OMEGA,
     RS_THETA,
@@ -56,6 +57,17 @@ class SimHal(Hal):
         rig_write(self._gp, gs, 0, self.zero_code)
         rig_read(self._gp, gs, 1, self._codes)
         rig_reset(self._gp, gs, 0.0, 0.0)
+        self._warm_gs = self._gs.copy()
+        self._warm_codes = np.zeros(2, np.int64)
+
+    def warm(self, tick: int) -> None:
+        # the same compiled rig functions on the live rig state, which is then restored exactly
+        gs = self._gs
+        saved = self._warm_gs
+        np.copyto(saved, gs)
+        rig_read(self._gp, gs, tick, self._warm_codes)
+        rig_write(self._gp, gs, tick, int(gs[RS_CODE]))
+        np.copyto(gs, saved)
 
     def reset_rig(self) -> None:
         rig_reset(self._gp, self._gs, self.rig.plant.theta0, self.rig.plant.omega0)

@@ -21,6 +21,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+# the warm-up dry run starts this long before the deadline (it takes ~5-10 µs)
+WARM_LEAD_NS = 30_000
+
 
 class LockstepClock:
     """Virtual time in ns; starts at 0."""
@@ -75,13 +78,27 @@ class RealtimeClock:
         (writer spawn, HAL open) does not make the first deadlines late."""
         self._t0 = time.perf_counter_ns()
 
-    def sleep_until(self, t_ns: int) -> int:
+    def sleep_until(self, t_ns: int, warm: Callable[[], None] | None = None) -> int:
+        """Sleep, then spin, until schedule time ``t_ns``; returns the wake time.
+
+        ``warm`` runs once, ``WARM_LEAD_NS`` before the deadline: a dry run of the hot path.
+        After a sleep the idle vCPU has lost its caches, and the next tick's work runs 7-9×
+        slower (measured: 17 µs instead of 1.9 µs for the sim read); a dry run on scratch
+        data brings it back (2.8 µs), at no cost to the deadline.
+        """
         perf = time.perf_counter_ns
         target = t_ns + self._t0
         remaining = target - perf() - self.spin_ns
         if remaining > 0:
             time.sleep(remaining * 1e-9)
         now = perf()
+        if warm is not None:
+            # as late as possible, so nothing runs between the dry run and the tick
+            warm_at = target - WARM_LEAD_NS
+            while now < warm_at:
+                now = perf()
+            warm()
+            now = perf()
         while now < target:
             now = perf()
         return now - self._t0

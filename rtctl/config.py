@@ -87,6 +87,7 @@ class LoopConfig:
     fifo: bool = False  # realtime: request SCHED_FIFO (falls back with a message)
     fifo_priority: int = 50
     cpu: int = -1  # realtime: pin the loop to this CPU (-1 = no pinning)
+    prewarm: bool = True  # realtime: dry-run the tick on scratch data before each deadline
     warn_interval_s: float = 1.0  # at most one overrun warning event per interval
     worst_ticks: int = 10  # how many worst ticks the summary keeps
 

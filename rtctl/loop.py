@@ -46,7 +46,7 @@ from hal.base import N_SAMPLE, SMP_CLIPPED, SMP_COS, SMP_SEQ, SMP_SIN, SMP_T_NS,
 from rtctl.config import LoopConfig
 from rtctl.controller import FLAG_NONFINITE, FLAG_SATURATED, control_tick
 from rtctl.events import Ev, FaultCode, PolicyAction, StopReason
-from rtctl.laws.base import IN_THETA, IN_THETA_D, N_INPUTS
+from rtctl.laws.base import IN_T, IN_THETA, IN_THETA_D, N_INPUTS
 from rtctl.record import (
     KIND_EVENT,
     KIND_FRAME,
@@ -262,6 +262,18 @@ class FixedPeriodLoop:
         self._co = layout.topic(TOPIC_COMMAND).offset
         self._po = layout.topic(TOPIC_PLANT).offset if layout.has_truth else -1
         self._to = layout.topic(TOPIC_TIMING).offset
+        # assemble_tick's offsets: sample, command, plant, timing, theta_d and theta words
+        self._offs = np.array(
+            [
+                self._so,
+                self._co,
+                self._po,
+                self._to,
+                layout.ctrl_offset + IN_THETA_D,
+                layout.ctrl_offset + IN_THETA,
+            ],
+            dtype=np.int64,
+        )
         self._last_log_ns = 0
         self._warn_next_ns = 0
         self._pending = {"overruns": 0, "missed": 0, "worst": 0, "sat": 0, "clip": 0, "drop": 0}
@@ -304,6 +316,73 @@ class FixedPeriodLoop:
         e[3], e[4], e[5], e[6], e[7] = float(code), a0, a1, a2, a3
         if not self.sink.push(e):
             self.counters.dropped += 1
+
+    def _make_warm(self, k_holder: list[int]) -> None:
+        """The realtime clock's pre-deadline warm-up: dry-run this tick's compiled path on the
+        live arrays, then restore them exactly (so the run computes as if nothing happened),
+        and let the backend warm its own path. After a sleep the next tick otherwise finds its
+        code and data out of cache and runs several times slower."""
+        live = (self.ls, self.cs, self.rec)  # what a tick writes (lp and cp are read-only)
+        saved = [a.copy() for a in live]
+        w_ints = np.zeros((7, 1), np.int64)
+        w_floats = np.zeros((2, 1))
+        hal = self.hal
+        tick_fn, step = self.tick_fn, self.law_step
+        lp, ls, cp, cs, rec = self.lp, self.ls, self.cp, self.cs, self.rec
+        layout = self.layout
+        ctrl_off = layout.ctrl_offset
+        n_out = layout.topic(TOPIC_CTRL).width - N_INPUTS
+        t_word = ctrl_off + IN_T
+        sample = self.sample
+        truth = hal.truth if hal.truth is not None else np.zeros(3)
+        offs = self._offs
+
+        def warm() -> None:
+            k = k_holder[0]
+            for dst, src in zip(saved, live, strict=True):
+                np.copyto(dst, src)
+            hal.warm(k)
+            tick_fn(
+                step,
+                lp,
+                ls,
+                cp,
+                cs,
+                sample[SMP_SIN],
+                sample[SMP_COS],
+                rec[t_word],
+                1.0,
+                rec,
+                ctrl_off,
+                n_out,
+            )
+            assemble_tick(
+                rec,
+                w_ints,
+                w_floats,
+                0,
+                sample,
+                truth,
+                offs,
+                k,
+                0,
+                0,
+                0.0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+            for dst, src in zip(live, saved, strict=True):
+                np.copyto(dst, src)
+
+        self._warm = warm
 
     def frame(self, tick: int, t_ns: int, direction: int, arbitration_id: int, data: bytes) -> None:
         """Hand a raw link frame (bridge backends) to the sink as a KIND_FRAME record."""
@@ -361,11 +440,9 @@ class FixedPeriodLoop:
         layout = self.layout
         ctrl_off = layout.ctrl_offset
         n_out = layout.topic(TOPIC_CTRL).width - N_INPUTS
-        so, co, po, to = self._so, self._co, self._po, self._to
+        po = self._po
         truth = hal.truth if hal.truth is not None else np.zeros(3)
-        offs = np.array(
-            [so, co, po, to, ctrl_off + IN_THETA_D, ctrl_off + IN_THETA], dtype=np.int64
-        )
+        offs = self._offs
         s_ints = stats.ints
         s_floats = stats.floats
         P = self.period_ns
@@ -378,6 +455,11 @@ class FixedPeriodLoop:
         FAULT = Status.FAULT
         pend = self._pending
         paced_by_device = hal.paces_loop
+        k_holder = [k_start]
+        warm = None
+        if cfg.prewarm and not getattr(clock, "virtual", True) and not paced_by_device:
+            self._make_warm(k_holder)
+            warm = self._warm
         missed_before = 0  # periods skipped just before the next tick (/loop/timing.missed)
         bad_run = 0
         k = k_start
@@ -396,7 +478,11 @@ class FixedPeriodLoop:
                 deadline = wake
             else:
                 deadline = k * P
-                wake = clock.sleep_until(deadline)
+                if warm is None:
+                    wake = clock.sleep_until(deadline)
+                else:
+                    k_holder[0] = k
+                    wake = clock.sleep_until(deadline, warm)
                 t_a = perf()
                 st = hal.read(sample, k)
                 t_b = perf()

@@ -25,7 +25,7 @@ from rtctl.recorder.reader import read_log
 from rtctl.run import run
 
 ENV = {**os.environ, "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", "/tmp/nbc_br")}
-WATCHDOG_PERIODS = 40  # 20 ms: the default 2 ms trips on this shared VM when the host stalls
+WATCHDOG_PERIODS = 200  # 100 ms: above the host stalls this shared VM shows (~27 ms)
 
 
 def _group() -> tuple[str, int]:
@@ -172,7 +172,7 @@ def test_host_sigkill_trips_the_drive_watchdog(udp_drive):
             host.kill()
         host.communicate(timeout=10)
     assert emergency is not None and emergency.fault is DriveFault.WATCHDOG
-    # detail: seconds since the last valid command, just past the 20 ms watchdog
+    # detail: seconds since the last valid command, just past the watchdog timeout
     assert np.isfinite(emergency.detail) and emergency.detail > 0
     report = _stop(proc)
     assert '"fault": "WATCHDOG"' in report and '"watchdog_trips": 1' in report
