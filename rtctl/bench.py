@@ -51,18 +51,21 @@ def bench_lockstep(controller: str, repeats: int, tmp: Path) -> dict[str, Any]:
     }
 
 
-def bench_realtime(controller: str, seconds: float, fifo: bool, cpu: int, tmp: Path) -> dict:
+def bench_realtime(
+    controller: str, seconds: float, fifo: bool, cpu: int, tmp: Path, wait: str = "sleep-spin"
+) -> dict:
     """The realtime loop at the law's step for ``seconds`` (the move is extended to fit)."""
     d = {
         "controller": controller,
         "trajectory": {"duration": max(15.0, seconds)},
         "duration_s": seconds,
-        "loop": {"clock": "realtime", "fifo": fifo, "cpu": cpu},
+        "loop": {"clock": "realtime", "fifo": fifo, "cpu": cpu, "wait": wait},
     }
-    s = _run(d, str(tmp / f"rt-{int(fifo)}.mcap"))
+    s = _run(d, str(tmp / f"rt-{int(fifo)}-{wait}.mcap"))
     return {
         "fifo": fifo,
         "cpu": cpu,
+        "wait": wait,
         "ticks": s["ticks"],
         "overruns": s["overruns"],
         "missed_periods": s["missed_periods"],
@@ -113,6 +116,9 @@ def cmd_bench_loop(args: argparse.Namespace) -> int:
         out["realtime"] = [bench_realtime(args.controller, args.seconds, False, -1, tmp)]
         if not args.no_fifo:
             out["realtime"].append(bench_realtime(args.controller, args.seconds, True, 1, tmp))
+        out["realtime"].append(
+            bench_realtime(args.controller, args.seconds, False, 1, tmp, wait="spin")
+        )
     if not args.no_baseline:
         out["pycontrol"] = bench_pycontrol(tmp)
     for f in tmp.glob("*.mcap"):
@@ -131,7 +137,8 @@ def cmd_bench_loop(args: argparse.Namespace) -> int:
     for rt in out.get("realtime", []):
         sch = rt["scheduling"] or {}
         print(
-            f"realtime {rt['ticks']} ticks, fifo={sch.get('fifo')} cpu={sch.get('cpu')}: "
+            f"realtime {rt['ticks']} ticks, wait={rt['wait']} fifo={sch.get('fifo')} "
+            f"cpu={sch.get('cpu')}: "
             f"overruns {rt['overruns']}, missed {rt['missed_periods']}, drops {rt['log_dropped']}"
         )
         for m in sch.get("messages", ()):

@@ -68,6 +68,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", choices=RIG_PRESETS, help="simulated rig model (default nominal)")
     p.add_argument("--policy", choices=POLICIES, help="overrun policy (default skip)")
     p.add_argument("--fifo", action="store_true", help="realtime: request SCHED_FIFO")
+    p.add_argument(
+        "--busy-wait",
+        action="store_true",
+        help="realtime: spin between ticks instead of sleeping (one core at 100 %%; best "
+        "latency on VMs; not with --fifo)",
+    )
     p.add_argument("--cpu", type=int, metavar="N", help="realtime: pin the loop to CPU N")
     p.add_argument(
         "--log", metavar="PATH", help="MCAP log path (default runs/<controller>-<time>.mcap)"
@@ -133,6 +139,8 @@ def config_from_args(args: argparse.Namespace) -> Any:
         loop["policy"] = args.policy
     if args.fifo:
         loop["fifo"] = True
+    if args.busy_wait:
+        loop["wait"] = "spin"
     if args.cpu is not None:
         loop["cpu"] = args.cpu
     if loop:

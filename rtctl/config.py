@@ -44,6 +44,7 @@ from rtctl.trajectory import TrajectoryConfig
 
 CLOCKS = ("lockstep", "realtime")
 POLICIES = ("skip", "catch-up", "fault")
+WAITS = ("sleep-spin", "spin")
 
 
 def rig_preset(name: str) -> RigConfig:
@@ -83,6 +84,7 @@ class LoopConfig:
     policy: str = "skip"  # overrun policy: skip | catch-up | fault
     fault_threshold: int = 50  # leaky bucket (+1 per overrun, -1 per good tick) level that stops
     overrun_fraction: float = 1.0  # a tick overruns when its work exceeds this share of the period
+    wait: str = "sleep-spin"  # realtime: sleep-spin (sleep, spin the last spin_us) | spin (busy)
     spin_us: float = 150.0  # realtime: sleep until this long before a deadline, then spin
     fifo: bool = False  # realtime: request SCHED_FIFO (falls back with a message)
     fifo_priority: int = 50
@@ -100,6 +102,15 @@ class LoopConfig:
             raise ConfigError("loop.fault_threshold", self.fault_threshold, "an integer 1..1e6")
         if not (0.05 <= self.overrun_fraction <= 10.0):
             raise ConfigError("loop.overrun_fraction", self.overrun_fraction, "in [0.05, 10]")
+        if self.wait not in WAITS:
+            raise ConfigError("loop.wait", self.wait, f"one of {', '.join(WAITS)}")
+        if self.wait == "spin" and self.fifo:
+            raise ConfigError(
+                "loop.wait",
+                self.wait,
+                "sleep-spin when loop.fifo is true (a SCHED_FIFO task spinning 100 % of a core "
+                "is throttled by the kernel: ~50 ms stalls once a second)",
+            )
         if not (0.0 <= self.spin_us <= 10_000.0):
             raise ConfigError("loop.spin_us", self.spin_us, "in [0, 10000] µs")
         if not (1 <= self.fifo_priority <= 99):

@@ -82,10 +82,14 @@ def make_hal(cfg: RunConfig) -> Hal:
 
 
 def make_clock(cfg: RunConfig) -> LockstepClock | RealtimeClock:
-    """The configured clock. The realtime spin window is capped at half the period, so the loop
-    always sleeps part of every period (a SCHED_FIFO task spinning 100 % is throttled by the
-    kernel's RT bandwidth limit, ~50 ms stalls once a second)."""
+    """The configured clock. With ``loop.wait = "sleep-spin"`` the realtime spin window is capped
+    at half the period, so the loop always sleeps part of every period (a SCHED_FIFO task
+    spinning 100 % is throttled by the kernel's RT bandwidth limit, ~50 ms stalls once a
+    second). ``"spin"`` busy-waits (one core at 100 %), which the config allows only without
+    FIFO."""
     if cfg.loop.clock == "realtime":
+        if cfg.loop.wait == "spin":  # busy-wait: never sleeps (validation forbids it with FIFO)
+            return RealtimeClock(spin_ns=2 * cfg.period_ns)
         return RealtimeClock(spin_ns=min(int(cfg.loop.spin_us * 1e3), cfg.period_ns // 2))
     return LockstepClock()
 

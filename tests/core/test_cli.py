@@ -34,3 +34,13 @@ def test_corrupt_weight_file_is_an_error(tmp_path, capsys):
 def test_realtime_spin_never_covers_the_whole_period():
     cfg = make_config({"period_s": 1e-4, "loop": {"clock": "realtime", "spin_us": 500}})
     assert make_clock(cfg).spin_ns == 50_000
+
+
+def test_busy_wait_is_refused_with_fifo(capsys):
+    assert main(["run", "--no-log", "--clock", "realtime", "--busy-wait", "--fifo"]) == 2
+    assert "loop.wait" in capsys.readouterr().err
+
+
+def test_busy_wait_clock_never_sleeps():
+    cfg = make_config({"loop": {"clock": "realtime", "wait": "spin"}})
+    assert make_clock(cfg).spin_ns >= cfg.period_ns
