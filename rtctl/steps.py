@@ -80,7 +80,13 @@ def achievable_host_step(
 
 # ------------------------------------------------------------------ measurements
 def measure_rung(
-    law: str, period_s: float, seconds: float, fifo: bool, cpu: int, tmp: Path
+    law: str,
+    period_s: float,
+    seconds: float,
+    fifo: bool,
+    cpu: int,
+    tmp: Path,
+    wait: str = "sleep-spin",
 ) -> dict[str, Any]:
     """One realtime run of ``law`` at ``period_s`` for ``seconds``, as a ladder row."""
     from rtctl.run import run
@@ -92,7 +98,13 @@ def measure_rung(
             "period_s": period_s,
             "trajectory": {"duration": max(15.0, seconds)},
             "duration_s": seconds,
-            "loop": {"clock": "realtime", "fifo": fifo, "cpu": cpu, "spin_us": spin_us},
+            "loop": {
+                "clock": "realtime",
+                "fifo": fifo,
+                "cpu": cpu,
+                "spin_us": spin_us,
+                "wait": wait,
+            },
         }
     )
     path = tmp / f"{law}-{period_s * 1e6:.0f}us.mcap"
@@ -168,6 +180,7 @@ def bench_steps(
     target_seconds: float,
     criterion: HostCriterion,
     progress: Any = None,
+    wait: str = "sleep-spin",
 ) -> dict[str, Any]:
     """Every law: host ladder runs (``repeats`` times, laws interleaved) and the target model."""
     tmp = Path(tempfile.mkdtemp(prefix="rtctl-steps-"))
@@ -177,6 +190,8 @@ def bench_steps(
         "ladder_s": list(ladder),
         "seconds_per_rung": seconds,
         "repeats": repeats,
+        "wait": wait,
+        "fifo": fifo,
         "laws": {},
     }
     work_only = HostCriterion(criterion.work_fraction, max_overrun_fraction=1.0)
@@ -189,7 +204,7 @@ def bench_steps(
                     for p in ladder:
                         if progress:
                             progress(f"host rep {rep + 1}/{repeats} {law} {p * 1e3:g} ms")
-                        rr.append(measure_rung(law, p, seconds, fifo, cpu, tmp))
+                        rr.append(measure_rung(law, p, seconds, fifo, cpu, tmp, wait))
                     rows[law].append(rr)
         for law in laws:
             steps = [achievable_host_step(rr, criterion) for rr in rows[law]]
@@ -243,7 +258,8 @@ def format_table(res: dict[str, Any]) -> str:
         f"{res['machine'].get('load_after')}",
         f"host criterion: {res['criterion']}; ladder "
         f"{', '.join(_ms(p) for p in res['ladder_s'])} ms, {res['seconds_per_rung']:g} s per rung, "
-        f"{res['repeats']} repeats; execution times at the {REPORT_PERIOD_S * 1e3:g} ms rung, "
+        f"{res['repeats']} repeats; loop wait={res.get('wait')} fifo={res.get('fifo')}; "
+        f"execution times at the {REPORT_PERIOD_S * 1e3:g} ms rung, "
         "min..max over repeats; work-only = the same criterion without the overrun limit",
         "",
         f"{'law':<17}{'host ms':>14}{'work-only':>10}{'target µs R64/R32':>19}"
@@ -369,11 +385,12 @@ def cmd_bench_steps(args: argparse.Namespace) -> int:
         ladder,
         args.seconds,
         args.repeats,
-        not args.no_fifo,
+        not (args.no_fifo or args.busy_wait),
         args.cpu,
         args.target_seconds,
         crit,
         progress=prog,
+        wait="spin" if args.busy_wait else "sleep-spin",
     )
     if args.out:
         res["png"] = str(write_png(res, Path(args.out)))
@@ -399,6 +416,11 @@ def register(bsub: Any) -> None:
     p.add_argument("--work-fraction", type=float, default=0.6, help="p99.9 work / period limit")
     p.add_argument("--max-overruns", type=float, default=0.001, help="overrun share limit")
     p.add_argument("--no-fifo", action="store_true", help="no SCHED_FIFO / CPU pinning")
+    p.add_argument(
+        "--busy-wait",
+        action="store_true",
+        help="busy-wait between ticks (loop.wait = spin; implies no SCHED_FIFO)",
+    )
     p.add_argument("--cpu", type=int, default=1, help="CPU to pin the loop to (-1: none)")
     p.add_argument(
         "--target-seconds",
