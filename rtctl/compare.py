@@ -624,7 +624,7 @@ def design_bandwidth(law: str, params: Any) -> dict[str, Any]:
         "pid": "closed-loop bandwidth λ of (3.8)–(3.11)",
         "sliding": "sliding-surface bandwidth λ of s = θ̃' + λθ̃",
         "adaptive-sliding": "sliding-surface bandwidth λ",
-        "fel": "PD feedback bandwidth λ (K_p = Jλ², K_d = 2ζJλ)",
+        "fel": "feedback bandwidth λ (PID of (3.8)–(3.11) at λ; PD option K_p = Jλ², K_d = 2ζJλ)",
         "gaussian": "λ of s = θ̃' + λθ̃ (k_D = λ = 2 in the thesis)",
     }
     return {"lam_rad_s": lam, "lam_hz": lam / TWO_PI, "meaning": notes[law]}
@@ -759,12 +759,12 @@ VARIANTS: tuple[Variant, ...] = (
         "uniform [-0.5, 0.5] (unsaturated output at the start)",
     ),
     Variant(
-        "fel-pid-feedback",
+        "fel-pd-feedback",
         "fel",
-        {"feedback": "pid"},
+        {"feedback": "pd"},
         "FEL feedback controller",
+        "PID feedback (the thesis's Figs. 3-17/3-19; pid.py's gains at the same λ)",
         "PD feedback (2.48)",
-        "PID feedback (pid.py's gains at the same λ)",
     ),
     Variant(
         "gaussian-thesis-gains",
@@ -914,7 +914,8 @@ def claims(
             r,
             verdict(r, lambda x: x <= 0.5, lambda x: x < 1.0),
             f"FEL RMS error after {laws['fel']['repetitions']} repetitions {rms('fel'):.4f}° vs "
-            f"best of the other three {best:.4f}° (ratio {r:.1f}); FEL runs its PD at "
+            f"best of the other three {best:.4f}° (ratio {r:.1f}); FEL runs its "
+            f"{laws['fel']['params']['feedback'].upper()} feedback at "
             f"λ = {laws['fel']['params']['lam']:.1f} rad/s and a 6 ms step",
             "ratio ≤ 0.5 reproduced; < 1 partly; ≥ 1 not",
         )

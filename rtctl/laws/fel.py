@@ -34,6 +34,10 @@ Interpretations of the thesis (each a parameter, alternatives noted):
   slowly through f'(x^O) ≈ 0.003; [-0.5, 0.5] starts unsaturated.
 - Learning-rate schedule: ρ = μ = 0.01 for repetitions 0–3, 0.008 afterwards (§3.2.4), through
   ``LawSpec.repetition_params``; the ``repetition`` field selects which rate ``pack`` uses.
+- Feedback controller: PID by default. §2.5 writes a PD (2.48), but the thesis's own FEL
+  simulation plots "Feedback PID control torque" (Fig. 3-17) and "torque from PID (dashed
+  line), network (dotted line)" (Fig. 3-19): chapter 3 used a PID. ``feedback = "pd"`` is the
+  (2.48) form (measured: 1.28° RMS after 10 repetitions, against 0.24° with PID).
 - Feedback gains: from a bandwidth ``lam`` with nominal inertia J = 0.002 and damping ζ:
   ``K_p = J λ²``, ``K_d = 2 ζ J λ`` (PID option: τ_f as in pid.py, ``K_i = J λ³ τ_f`` and
   ``K_p, K_d`` of (3.9)/(3.10)). At a 6 ms step λ = 2π·20 rad/s is not a stable discrete design
@@ -112,7 +116,7 @@ class FelParams:
     lam: float = 2.0 * math.pi * 8.0  # rad/s, feedback bandwidth λ (stable at 6 ms, see doc)
     zeta: float = 0.707  # damping ratio ζ of the feedback design
     J: float = 0.002  # kg·m², nominal inertia for the feedback gains
-    feedback: str = "pd"  # "pd" (2.48) or "pid" (pid.py's 3.8–3.11 gains)
+    feedback: str = "pid"  # "pid" (Figs. 3-17, 3-19; pid.py's 3.8–3.11 gains) or "pd" (2.48)
     tau_f: float = 0.1  # time-constant factor τ_f of the PID option
     i_limit: float = 0.5  # N·m, clamp on |K_i ∫e| (PID option)
     rate_early: float = 0.01  # learning rate ρ, repetitions < rate_switch
