@@ -136,7 +136,12 @@ def run(
         from rtctl.recorder.writer import start_writer
 
         path = log_path or cfg.log.path or default_log_path(cfg)
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        try:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+            with open(path, "ab"):
+                pass
+        except OSError as err:
+            raise ConfigError("log.path", path, f"a writable file path ({err})") from err
         ring = Ring.create(cfg.log.ring_records, layout.width)
         meta = {
             "rtctl": {
@@ -152,7 +157,11 @@ def run(
             "rtctl.host": {"pid": str(os.getpid()), "started_unix_ns": str(time.time_ns())},
         }
         epoch = 0 if getattr(clock, "virtual", True) else time.time_ns()
-        writer = start_writer(path, layout, ring.name, meta, cfg.log, epoch)
+        try:
+            writer = start_writer(path, layout, ring.name, meta, cfg.log, epoch)
+        except BaseException:
+            ring.close()  # never leave the shared-memory segment behind
+            raise
         sink = RingSink(ring, block=getattr(clock, "virtual", True))
     elif sink is None:
         sink = NullSink()

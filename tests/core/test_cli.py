@@ -44,3 +44,11 @@ def test_busy_wait_is_refused_with_fifo(capsys):
 def test_busy_wait_clock_never_sleeps():
     cfg = make_config({"loop": {"clock": "realtime", "wait": "spin"}})
     assert make_clock(cfg).spin_ns >= cfg.period_ns
+
+
+def test_unwritable_log_path_is_a_clear_error(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    assert main(["run", "--duration", "0.1", "--log", str(blocker / "sub" / "x.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert "log.path" in err and "Traceback" not in err
