@@ -57,6 +57,7 @@ from rtctl.config import RunConfig
 from rtctl.errors import ConfigError, RtctlError
 from rtctl.laws.base import IN_LEARN, IN_T, N_INPUTS
 from rtctl.record import TOPIC_CTRL, TOPIC_SAMPLE
+from rtctl.stats import describe
 
 __all__ = ["TransputerClock", "make_target_clock", "run_on_target", "move_phase"]
 
@@ -227,19 +228,7 @@ class TransputerClock:
         n = len(self.total_cycles)
         tot = np.asarray(self.total_cycles)
 
-        def dist(a: list[float]) -> dict[str, float]:
-            v = np.asarray(a, dtype=float)
-            if v.size == 0:
-                return {"count": 0}
-            q = np.percentile(v, [50.0, 99.0])
-            return {
-                "count": int(v.size),
-                "min": float(v.min()),
-                "median": float(q[0]),
-                "p99": float(q[1]),
-                "max": float(v.max()),
-                "mean": float(v.mean()),
-            }
+        dist = describe
 
         phases: dict[str, int] = {}
         for t in self.overrun_t:

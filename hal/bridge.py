@@ -263,6 +263,10 @@ class BridgeHal(Hal):
     def _open(self, clock: Clock) -> None:
         self._reset_link_state()
         self._clock = clock
+        # decided once, not per tick: stamp samples with their receive time (realtime only)
+        self._receive_stamps = self.options["timestamps"] == "receive" and not getattr(
+            clock, "virtual", True
+        )
         tr = self._open_transport()
         if self._wrap is not None:
             tr = self._wrap(tr)
@@ -368,7 +372,7 @@ class BridgeHal(Hal):
         if self._t_anchor is None:
             now = self._clock.now_ns() if self._clock is not None else 0
             self._t_anchor = now - n * self._period_ns
-        if self.options["timestamps"] == "receive" and not getattr(self._clock, "virtual", True):
+        if self._receive_stamps:
             t_ns = self._rx_ns
         else:
             t_ns = self._t_anchor + n * self._period_ns

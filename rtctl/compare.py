@@ -49,6 +49,7 @@ from rtctl.config import RIG_PRESETS, RunConfig, make_config
 from rtctl.laws.base import INPUT_NAMES, LAW_NAMES, N_INPUTS, get_law
 from rtctl.plant import PlantConfig, advance, gravity_torque, inertia
 from rtctl.record import TOPIC_CTRL, TOPIC_PLANT
+from rtctl.stats import finite_max_abs, finite_rms
 
 TWO_PI = 2.0 * math.pi
 DESIGN_BOUND_DEG = math.degrees(0.02 / 2.0)  # Gaussian Φ/λ = 0.01 rad = 0.573°
@@ -171,16 +172,6 @@ def signals(res: BatchResult) -> dict[str, np.ndarray]:
     }
 
 
-def _rms(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
-    return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
-
-
-def _max_abs(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
-    return float(np.max(np.abs(x))) if x.size else float("nan")
-
-
 def rep_metrics(res: BatchResult, expected_ticks: int) -> dict[str, Any]:
     """Tracking and effort metrics of one repetition (deg, deg/s, N·m, N·m/s)."""
     s = signals(res)
@@ -190,12 +181,12 @@ def rep_metrics(res: BatchResult, expected_ticks: int) -> dict[str, Any]:
     dur = float(s["t"][-1] - s["t"][0]) if s["t"].size > 1 else 0.0
     tv = float(np.sum(np.abs(np.diff(tq)))) / dur if dur > 0 else float("nan")
     return {
-        "max_abs_error_deg": _max_abs(e),
-        "rms_error_deg": _rms(e),
-        "max_abs_velocity_error_deg_s": _max_abs(ev),
-        "rms_velocity_error_deg_s": _rms(ev),
-        "max_abs_torque_Nm": _max_abs(tq),
-        "rms_torque_Nm": _rms(tq),
+        "max_abs_error_deg": finite_max_abs(e),
+        "rms_error_deg": finite_rms(e),
+        "max_abs_velocity_error_deg_s": finite_max_abs(ev),
+        "rms_velocity_error_deg_s": finite_rms(ev),
+        "max_abs_torque_Nm": finite_max_abs(tq),
+        "rms_torque_Nm": finite_rms(tq),
         "torque_variation_Nm_s": tv,
         "ticks": int(res.ticks),
         "completed": bool(res.ticks >= expected_ticks),
@@ -207,7 +198,12 @@ def window_metrics(res: BatchResult, t0: float, t1: float) -> dict[str, float]:
     s = signals(res)
     sel = (s["t"] >= t0) & (s["t"] < t1)
     e = np.degrees(s["theta_d"][sel] - s["theta"][sel])
-    return {"t0_s": t0, "t1_s": t1, "max_abs_error_deg": _max_abs(e), "rms_error_deg": _rms(e)}
+    return {
+        "t0_s": t0,
+        "t1_s": t1,
+        "max_abs_error_deg": finite_max_abs(e),
+        "rms_error_deg": finite_rms(e),
+    }
 
 
 def trailing_share(net: np.ndarray, other: np.ndarray, window: int) -> np.ndarray:
@@ -244,7 +240,7 @@ def time_to_learn(runs: list[BatchResult], factor: float = 1.5) -> float | None:
             dt = float(s["t"][1] - s["t"][0])
     if not errs or dt is None:
         return None
-    target = factor * _rms(errs[-1])
+    target = factor * finite_rms(errs[-1])
     e2 = np.concatenate(errs) ** 2
     w = max(1, int(round(LEARN_WINDOW_S / dt)))
     if e2.size < w:

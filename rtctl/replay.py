@@ -45,6 +45,7 @@ from rtctl.record import (
     W_TICK,
 )
 from rtctl.recorder.reader import LogData, read_log
+from rtctl.stats import finite_max_abs, finite_rms
 
 EXIT_OK = 0
 EXIT_MISMATCH = 1
@@ -272,12 +273,10 @@ class Comparison:
 
 def _series_stats(u: np.ndarray) -> dict[str, float]:
     v = u[np.isfinite(u)]
-    if v.size == 0:
-        return {"max_abs_Nm": float("nan"), "rms_Nm": float("nan"), "mean_Nm": float("nan")}
     return {
-        "max_abs_Nm": float(np.max(np.abs(v))),
-        "rms_Nm": float(np.sqrt(np.mean(v * v))),
-        "mean_Nm": float(np.mean(v)),
+        "max_abs_Nm": finite_max_abs(v),
+        "rms_Nm": finite_rms(v),
+        "mean_Nm": float(np.mean(v)) if v.size else float("nan"),
     }
 
 
@@ -384,10 +383,7 @@ def story(log: LogData) -> dict[str, Any]:
     }
     _, e, ev, u, src = _tracking(log)
     tm = tracking_metrics(e, u)
-    evf = ev[np.isfinite(ev)]
-    tm["max_abs_velocity_error_deg_s"] = (
-        math.degrees(float(np.max(np.abs(evf)))) if evf.size else float("nan")
-    )
+    tm["max_abs_velocity_error_deg_s"] = math.degrees(finite_max_abs(ev))
     tm["source"] = src
     out["tracking"] = tm
     tim = log.topics.get(TOPIC_TIMING)

@@ -44,7 +44,7 @@ from rtctl.errors import ConfigError
 from rtctl.events import Ev, FaultCode, StopReason
 from rtctl.loop import FixedPeriodLoop, MemorySink, NullSink, RecordSink
 from rtctl.record import SCHEMA_VERSION, RecordLayout
-from rtctl.stats import distribution, histogram, worst
+from rtctl.stats import distribution, finite_max_abs, finite_rms, histogram, worst
 
 
 @dataclass
@@ -256,26 +256,14 @@ def run(
     return RunResult(summary=summary, loop=loop, layout=layout)
 
 
-def _deg(x: float) -> float:
-    return math.degrees(x)
-
-
 def tracking_metrics(error: np.ndarray, torque: np.ndarray) -> dict[str, float]:
-    """max/RMS tracking error (deg) and torque (N·m) of per-tick arrays (NaN-tolerant)."""
-    e = error[np.isfinite(error)]
-    u = torque[np.isfinite(torque)]
-    if e.size == 0:
-        return {
-            "max_abs_error_deg": float("nan"),
-            "rms_error_deg": float("nan"),
-            "max_abs_torque_Nm": float("nan"),
-            "rms_torque_Nm": float("nan"),
-        }
+    """max/RMS tracking error (deg, from rad) and torque (N·m) of per-tick arrays; non-finite
+    entries (ticks without a sample) are ignored, NaN when nothing is left."""
     return {
-        "max_abs_error_deg": _deg(float(np.max(np.abs(e)))),
-        "rms_error_deg": _deg(float(np.sqrt(np.mean(e * e)))),
-        "max_abs_torque_Nm": float(np.max(np.abs(u))) if u.size else 0.0,
-        "rms_torque_Nm": float(np.sqrt(np.mean(u * u))) if u.size else 0.0,
+        "max_abs_error_deg": math.degrees(finite_max_abs(error)),
+        "rms_error_deg": math.degrees(finite_rms(error)),
+        "max_abs_torque_Nm": finite_max_abs(torque),
+        "rms_torque_Nm": finite_rms(torque),
     }
 
 

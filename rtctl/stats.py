@@ -1,4 +1,5 @@
-"""Distribution statistics of per-tick timings (min / median / p99 / p99.9 / max + histogram)."""
+"""Statistics shared by the summary, the reports and the tools: NaN-tolerant max/RMS, and
+distributions (min / median / p99 / p99.9 / max + histogram) of per-tick timings."""
 
 from __future__ import annotations
 
@@ -8,21 +9,42 @@ import numpy as np
 HIST_EDGES_NS = np.concatenate(([0.0], np.logspace(2, 8, 61), [np.inf]))
 
 
-def distribution(values_ns: np.ndarray) -> dict[str, float]:
-    """Summary of a sample of durations in ns, reported in µs."""
-    v = np.asarray(values_ns, dtype=np.float64)
+def finite_max_abs(x: np.ndarray) -> float:
+    """max |x| over the finite values (NaN when there are none)."""
+    v = np.asarray(x, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    return float(np.max(np.abs(v))) if v.size else float("nan")
+
+
+def finite_rms(x: np.ndarray) -> float:
+    """RMS over the finite values (NaN when there are none)."""
+    v = np.asarray(x, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    return float(np.sqrt(np.mean(v * v))) if v.size else float("nan")
+
+
+def describe(values: np.ndarray, scale: float = 1.0, suffix: str = "") -> dict[str, float]:
+    """count, min, median, p99, p99.9, max, mean of ``values * scale``; keys end in ``suffix``."""
+    v = np.asarray(values, dtype=np.float64)
     if v.size == 0:
         return {"count": 0}
     q = np.percentile(v, [50.0, 99.0, 99.9])
-    return {
-        "count": int(v.size),
-        "min_us": float(v.min()) / 1e3,
-        "median_us": float(q[0]) / 1e3,
-        "p99_us": float(q[1]) / 1e3,
-        "p999_us": float(q[2]) / 1e3,
-        "max_us": float(v.max()) / 1e3,
-        "mean_us": float(v.mean()) / 1e3,
-    }
+    out: dict[str, float] = {"count": int(v.size)}
+    for name, x in (
+        ("min", v.min()),
+        ("median", q[0]),
+        ("p99", q[1]),
+        ("p999", q[2]),
+        ("max", v.max()),
+        ("mean", v.mean()),
+    ):
+        out[name + suffix] = float(x) * scale
+    return out
+
+
+def distribution(values_ns: np.ndarray) -> dict[str, float]:
+    """Summary of a sample of durations in ns, reported in µs."""
+    return describe(values_ns, 1e-3, "_us")
 
 
 def histogram(values_ns: np.ndarray) -> dict[str, list[float]]:
