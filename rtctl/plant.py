@@ -102,44 +102,49 @@ def cable_length(p: np.ndarray, theta: float) -> float:
     return math.sqrt(R * R + L * L - 2.0 * R * L * math.cos(theta))
 
 
-@njit(cache=True)
-def inertia(p: np.ndarray, theta: float) -> float:
-    """I(theta) in kg·m²; b = 1/I is the control gain of (3.14)."""
-    y = cable_length(p, theta)
-    rl_s = p[P_R] * p[P_L] * math.sin(theta)
-    return p[P_J] + p[P_M] * rl_s * rl_s / (y * y)
-
-
-@njit(cache=True)
-def gravity_torque(p: np.ndarray, theta: float) -> float:
-    """G(theta) = M g R L sin(theta) / y in N·m: the static holding torque at theta."""
-    return p[P_M] * p[P_G] * p[P_R] * p[P_L] * math.sin(theta) / cable_length(p, theta)
-
-
-@njit(cache=True)
-def friction_torque(p: np.ndarray, omega: float) -> float:
-    """Viscous plus smoothed Coulomb friction in N·m (opposes omega)."""
-    return p[P_BV] * omega + p[P_TC] * math.tanh(omega / p[P_WC])
-
-
 @njit(cache=True, inline="always")
-def acceleration(p: np.ndarray, theta: float, omega: float, u: float) -> float:
-    """theta'' in rad/s² for torque u (N·m), from (3.6) plus friction."""
+def terms(p: np.ndarray, theta: float) -> tuple[float, float, float]:
+    """(I, c, G) of (3.6) at theta: inertia (kg·m²), the theta'² coefficient c = I'/2 (kg·m²)
+    and the gravity torque (N·m). The only place the load's geometry turns into dynamics."""
     R = p[P_R]
     L = p[P_L]
     M = p[P_M]
     s = math.sin(theta)
     c = math.cos(theta)
     y2 = R * R + L * L - 2.0 * R * L * c
-    y = math.sqrt(y2)
     rl = R * L
     inert = p[P_J] + M * rl * rl * s * s / y2
     coriolis = M * rl * rl * s / y2 * (c - rl * s * s / y2)
-    grav = M * p[P_G] * rl * s / y
+    grav = M * p[P_G] * rl * s / math.sqrt(y2)
+    return inert, coriolis, grav
+
+
+@njit(cache=True)
+def inertia(p: np.ndarray, theta: float) -> float:
+    """I(theta) in kg·m²; b = 1/I is the control gain of (3.14)."""
+    return terms(p, theta)[0]
+
+
+@njit(cache=True)
+def gravity_torque(p: np.ndarray, theta: float) -> float:
+    """G(theta) = M g R L sin(theta) / y in N·m: the static holding torque at theta."""
+    return terms(p, theta)[2]
+
+
+@njit(cache=True, inline="always")
+def friction_torque(p: np.ndarray, omega: float) -> float:
+    """Viscous plus smoothed Coulomb friction in N·m (opposes omega)."""
     fric = p[P_BV] * omega
     if p[P_TC] != 0.0:
         fric += p[P_TC] * math.tanh(omega / p[P_WC])
-    return (u - coriolis * omega * omega - grav - fric) / inert
+    return fric
+
+
+@njit(cache=True, inline="always")
+def acceleration(p: np.ndarray, theta: float, omega: float, u: float) -> float:
+    """theta'' in rad/s² for torque u (N·m), from (3.6) plus friction."""
+    inert, coriolis, grav = terms(p, theta)
+    return (u - coriolis * omega * omega - grav - friction_torque(p, omega)) / inert
 
 
 @njit(cache=True, inline="always")

@@ -30,7 +30,7 @@ import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Metadata, Schema
+from mcap.records import Channel, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from rtctl.errors import LogFormatError
@@ -139,13 +139,6 @@ def _decompress(compression: str, payload: Any, size: int, crc: int) -> bytes:
     if crc and zlib.crc32(data) != crc:
         raise McapError("chunk CRC mismatch")
     return data
-
-
-def _chunk_bytes(chunk: Chunk) -> bytes:
-    """The decompressed, CRC-checked records of an mcap ``Chunk`` record."""
-    return _decompress(
-        chunk.compression, chunk.data, chunk.uncompressed_size, chunk.uncompressed_crc
-    )
 
 
 # A "row signature": the Message records one tick writes, back to back (the writer's

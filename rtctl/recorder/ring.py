@@ -10,7 +10,7 @@ Segment layout (little-endian, 8-byte words; the indices sit on separate cache l
     word 0   magic        RING_MAGIC (layout version of this header)
     word 1   width        float64 words per record
     word 2   capacity     records
-    word 3   producer pid process that pushes (the creator's pid unless set_producer_pid)
+    word 3   producer pid process that pushes (the creator's pid)
     word 4   closed       1 once the producer called close_producer()
     word 5   dropped      records the producer discarded because the ring was full (non-blocking)
     word 8   write index  records published since creation (monotonic, written by the producer)
@@ -143,10 +143,6 @@ class Ring:
     def close_producer(self) -> None:
         """Mark the stream ended: the consumer drains what is pending and stops."""
         self._hdr[_W_CLOSED] = 1
-
-    def set_producer_pid(self, pid: int) -> None:
-        """Record which process pushes (the writer watches it); defaults to the creator."""
-        self._hdr[_W_PID] = pid
 
     # ---- consumer side
     def pending(self) -> int:
