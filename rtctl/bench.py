@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from rtctl.config import make_config
+from rtctl.stats import timing_table
 
 
 def _run(cfg_dict: dict[str, Any], log: str | None) -> dict[str, Any]:
@@ -100,14 +101,6 @@ def bench_pycontrol(tmp: Path) -> dict[str, Any]:
     }
 
 
-def _print_dist(name: str, d: dict[str, Any]) -> None:
-    if d.get("count"):
-        print(
-            f"    {name:<10}{d['median_us']:>9.2f}{d['p99_us']:>9.2f}{d['p999_us']:>10.2f}"
-            f"{d['max_us']:>10.1f}"
-        )
-
-
 def cmd_bench_loop(args: argparse.Namespace) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="rtctl-bench-"))
     out: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "load": os.getloadavg()}}
@@ -143,9 +136,7 @@ def cmd_bench_loop(args: argparse.Namespace) -> int:
         )
         for m in sch.get("messages", ()):
             print(f"    note: {m}")
-        print("    stage (µs)  median      p99     p99.9       max")
-        for name, d in rt["timing"].items():
-            _print_dist(name, d)
+        print("\n".join(timing_table(rt["timing"])))
         print(f"    worst ticks: {rt['worst_ticks']}")
     if "pycontrol" in out:
         pc = out["pycontrol"]

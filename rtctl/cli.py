@@ -24,6 +24,7 @@ from rtctl.config import (
 )
 from rtctl.errors import RtctlError
 from rtctl.laws.base import LAW_NAMES
+from rtctl.stats import timing_table
 
 EXIT_OK = 0
 EXIT_USAGE = 2
@@ -203,13 +204,7 @@ def print_summary(s: dict[str, Any]) -> None:
         f"  wall {s['wall_s']:.2f} s = {s['realtime_ratio']:.1f}× real time "
         f"({s['ticks_per_s']:.0f} ticks/s)"
     )
-    print("  timing (µs)      median      p99    p99.9      max")
-    for name, d in s["timing"].items():
-        if d.get("count"):
-            print(
-                f"    {name:<12}{d['median_us']:>9.2f}{d['p99_us']:>9.2f}{d['p999_us']:>9.2f}"
-                f"{d['max_us']:>9.1f}"
-            )
+    print("\n".join(timing_table(s["timing"])))
     if s.get("per_repetition"):
         print("  per repetition   max error (°)   rms error (°)")
         for i, r in enumerate(s["per_repetition"]):

@@ -45,7 +45,7 @@ from rtctl.record import (
     W_TICK,
 )
 from rtctl.recorder.reader import LogData, read_log
-from rtctl.stats import finite_max_abs, finite_rms
+from rtctl.stats import finite_max_abs, finite_rms, timing_table
 
 EXIT_OK = 0
 EXIT_MISMATCH = 1
@@ -475,13 +475,7 @@ def print_story(s: dict[str, Any]) -> None:
         f"   ticks after a skip {s.get('ticks_after_skip', '?')}"
     )
     if s.get("timing"):
-        print("  timing (µs)     median      p99    p99.9      max")
-        for name, d in s["timing"].items():
-            if d.get("count"):
-                print(
-                    f"    {name:<11}{d['median_us']:>9.2f}{d['p99_us']:>9.2f}"
-                    f"{d['p999_us']:>9.2f}{d['max_us']:>9.1f}"
-                )
+        print("\n".join(timing_table(s["timing"])))
     ev = ", ".join(f"{k} {v}" for k, v in sorted(s["events"].items()))
     print(f"  events      {ev or 'none'}")
     for f in s["faults"]:

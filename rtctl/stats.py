@@ -47,6 +47,18 @@ def distribution(values_ns: np.ndarray) -> dict[str, float]:
     return describe(values_ns, 1e-3, "_us")
 
 
+def timing_table(timing: dict[str, dict[str, float]], indent: str = "    ") -> list[str]:
+    """Lines of a per-stage table (median, p99, p99.9, max in µs) of distribution() results."""
+    lines = [f"{indent}{'stage (µs)':<12}{'median':>9}{'p99':>9}{'p99.9':>9}{'max':>9}"]
+    for name, d in timing.items():
+        if d.get("count"):
+            lines.append(
+                f"{indent}{name:<12}{d['median_us']:>9.2f}{d['p99_us']:>9.2f}"
+                f"{d['p999_us']:>9.2f}{d['max_us']:>9.1f}"
+            )
+    return lines
+
+
 def histogram(values_ns: np.ndarray) -> dict[str, list[float]]:
     """Counts in the fixed log-spaced bins (edges in µs; the last edge is inf)."""
     counts, _ = np.histogram(np.asarray(values_ns, dtype=np.float64), bins=HIST_EDGES_NS)
