@@ -230,7 +230,7 @@ def render(data: dict[str, Any]) -> str:
         "`timing[\"compute\"]` median (decode + trajectory + law + DAC encode)."
     )
     L.append("")
-    L.append("## Learning and adaptation")
+    L.append(f"## Learning and adaptation ({sim} rig)")
     L.append("")
     for law in ("fel", "gaussian"):
         if law in laws_sim and laws_sim[law]["repetitions"] > 1:
