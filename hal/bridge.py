@@ -148,12 +148,7 @@ class BridgeHal(Hal):
         transport_wrapper: Callable[[Transport], Transport] | None = None,
     ) -> None:
         super().__init__(options, rig, period_s)
-        if rig.dac.bits != CODE_BITS:
-            raise ConfigError("rig.dac.bits", rig.dac.bits, f"{CODE_BITS} (the drive protocol)")
-        if rig.resolver.adc_bits != CODE_BITS:
-            raise ConfigError(
-                "rig.resolver.adc_bits", rig.resolver.adc_bits, f"{CODE_BITS} (the drive protocol)"
-            )
+        self._check_rig(rig)
         o = self.options
         self.paces_loop = o["pace"] == "drive"  # type: ignore[misc]
         self._wrap = transport_wrapper
@@ -171,6 +166,15 @@ class BridgeHal(Hal):
         self._decoder: Any = None
         self._clock: Clock | None = None
         self._reset_link_state()
+
+    def _check_rig(self, rig: Any) -> None:
+        """What the protocol requires of the rig config: rtctl_drive carries 12-bit codes."""
+        if rig.dac.bits != CODE_BITS:
+            raise ConfigError("rig.dac.bits", rig.dac.bits, f"{CODE_BITS} (the drive protocol)")
+        if rig.resolver.adc_bits != CODE_BITS:
+            raise ConfigError(
+                "rig.resolver.adc_bits", rig.resolver.adc_bits, f"{CODE_BITS} (the drive protocol)"
+            )
 
     # ------------------------------------------------------------------ options (no I/O)
     @classmethod
@@ -389,13 +393,17 @@ class BridgeHal(Hal):
             t_ns = self._clock.now_ns() - (time.perf_counter_ns() - self._rx_perf)
         else:
             t_ns = self._t_anchor + n * self._period_ns
-        s, c = self._sin, self._cos
         sample[SMP_SEQ] = n
         sample[SMP_T_NS] = t_ns
+        self._fill_words(sample)
+        return Status.OK
+
+    def _fill_words(self, sample: np.ndarray) -> None:
+        """The sample kind's three raw words from the newest sample (here: resolver codes)."""
+        s, c = self._sin, self._cos
         sample[SMP_W0] = s  # sine ADC code
         sample[SMP_W1] = c  # cosine ADC code
         sample[SMP_W2] = (s == 0 or s == CODE_MAX) + (c == 0 or c == CODE_MAX)
-        return Status.OK
 
     def _write(self, code: int, tick: int) -> Status:
         if tick >= 0:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from hal.faults import FaultCode, fault_sentence
+from hal.protocols.odrive import AxisState
 from hal.protocols.rtctl_drive import DriveFault, DriveState
 
 
@@ -29,6 +30,8 @@ class Ev(IntEnum):
     LINK_STATS = 12  # a0 lost, a1 duplicated, a2 late, a3 crc errors (totals)
     SCHEDULING = 13  # a0 1 if SCHED_FIFO active, a1 priority, a2 pinned CPU (-1 none)
     WRITER_NOTE = 14  # a0 WriterNote
+    # 15 left to CiA 402
+    AXIS_STATE = 16  # ODrive: a0 old AxisState (-1 none), a1 new, a2 axis_error bits, a3 result
 
 
 class StopReason(IntEnum):
@@ -62,6 +65,7 @@ SEVERITY = {
     Ev.LINK_STATS: "info",
     Ev.SCHEDULING: "info",
     Ev.WRITER_NOTE: "error",
+    Ev.AXIS_STATE: "info",
 }
 
 ARG_NAMES: dict[Ev, tuple[str, ...]] = {
@@ -79,6 +83,7 @@ ARG_NAMES: dict[Ev, tuple[str, ...]] = {
     Ev.LINK_STATS: ("lost", "duplicated", "late", "crc_errors"),
     Ev.SCHEDULING: ("fifo", "priority", "cpu"),
     Ev.WRITER_NOTE: ("note",),
+    Ev.AXIS_STATE: ("old_axis_state", "axis_state", "axis_error", "procedure_result"),
 }
 
 ENUM_ARGS: dict[str, type[IntEnum]] = {
@@ -89,6 +94,8 @@ ENUM_ARGS: dict[str, type[IntEnum]] = {
     "new": DriveState,
     "action": PolicyAction,
     "note": WriterNote,
+    "old_axis_state": AxisState,
+    "axis_state": AxisState,
 }
 
 
