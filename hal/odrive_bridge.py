@@ -67,7 +67,7 @@ from hal.protocols.rtctl_drive import Frame
 ODRIVE_DEFAULTS: dict[str, Any] = {
     "torque_limit": 0.5,  # N·m: the largest |Set_Input_Torque| sent (keep <= motor torque_lim)
     "clear_errors": False,  # send Clear_Errors at open (only after finding the cause)
-    "velocity": "observer",  # velocity for the law: observer, difference, or device (Vel_Estimate)
+    "velocity": "device",  # velocity for the law: device (Vel_Estimate), observer, difference
 }
 _UNKNOWN = (od.RejectReason.UNKNOWN_CMD, od.RejectReason.BAD_ID)
 

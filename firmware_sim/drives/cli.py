@@ -7,6 +7,7 @@ Examples (``firmware-sim`` is the console script of ``python -m firmware_sim``):
     firmware-sim --transport can --interface socketcan --channel can0
     firmware-sim --transport serial-pty     # makes a pty, prints its path on stdout
     firmware-sim --transport slcan-pty      # an slcan (LAWICEL) adapter on a pty
+    firmware-sim --protocol odrive --transport can --interface udp_multicast --channel ff11::7:1
 
 Once serving, it prints one ``firmware-sim: ready: ...`` line on stderr with the link and the
 ``rtctl`` options that connect to it.
@@ -27,6 +28,7 @@ import os
 import sys
 from typing import Any
 
+from firmware_sim.drives import odrive_cli
 from firmware_sim.drives.rtctl_drive import Drive, DriveConfig
 from firmware_sim.drives.runner import SPIN_NS, serve
 from firmware_sim.drives.slcan import SlcanTransport
@@ -44,6 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,  # every option shows its default
     )
     p.add_argument(
+        "--protocol",
+        choices=("rtctl", "odrive"),
+        default="rtctl",
+        help="the drive emulated: rtctl's own protocol, or an ODrive axis on CAN Simple",
+    )
+    p.add_argument(
         "--transport",
         choices=("can", "serial", "serial-pty", "slcan-pty"),
         required=True,
@@ -58,7 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", help="serial device, pty path or pyserial URL, required with serial")
     p.add_argument("--baud", type=int, default=921_600, help="serial baud rate")
     d = DriveConfig()
-    p.add_argument("--node", type=int, default=d.node, help="drive node id 1..62")
+    p.add_argument(
+        "--node", type=int, help=f"drive node id: rtctl 1..62 (default {d.node}), odrive 0..63 (0)"
+    )
     p.add_argument("--host", type=int, default=d.host, help="accepted host node id 1..62")
     p.add_argument("--period-us", type=int, default=d.period_ns // 1000, help="tick period, µs")
     p.add_argument(
@@ -117,10 +127,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="report the thread CPU time per tick spent in the link and in the tick",
     )
+    odrive_cli.add_arguments(p)
     return p
 
 
-def ready_line(args: argparse.Namespace, config: DriveConfig, pty: str) -> str:
+def ready_line(args: argparse.Namespace, config: Any, pty: str) -> str:
     """``firmware-sim: ready: ...``: the link it serves and the rtctl options that reach it."""
     t = args.transport
     if t == "serial-pty":
@@ -137,29 +148,42 @@ def ready_line(args: argparse.Namespace, config: DriveConfig, pty: str) -> str:
         if args.interface == "udp_multicast":
             where += f" port {args.udp_port}"
             opts += f" --udp-port {args.udp_port}"
+    tail = f"--node {config.node}"
+    if args.protocol == "odrive":
+        opts = opts.replace("--hal can", "--hal odrive")
+        tail = odrive_cli.connect_options(config)
     return (
-        f"firmware-sim: ready: drive node {config.node} on {where}, period "
+        f"firmware-sim: ready: {args.protocol} drive node {config.node} on {where}, period "
         f"{config.period_ns / 1000:g} µs, watchdog {config.watchdog_ns / 1e6:g} ms; "
-        f"connect with: rtctl run {opts} --node {config.node}"
+        f"connect with: rtctl run {opts} {tail}"
     )
+
+
+def _rtctl_drive(args: argparse.Namespace) -> tuple[DriveConfig, Drive]:
+    """The rtctl-protocol drive the command line asks for."""
+    config = DriveConfig(
+        node=DriveConfig.node if args.node is None else args.node,
+        host=args.host,
+        period_ns=args.period_us * 1000,
+        watchdog_periods=args.watchdog_periods,
+        arm_periods=args.arm_periods,
+        max_torque=args.max_torque,
+        max_speed=args.max_speed,
+        travel_min=args.travel[0],
+        travel_max=args.travel[1],
+        heartbeat_every=args.heartbeat_every,
+    )
+    return config, Drive(config)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        config = DriveConfig(
-            node=args.node,
-            host=args.host,
-            period_ns=args.period_us * 1000,
-            watchdog_periods=args.watchdog_periods,
-            arm_periods=args.arm_periods,
-            max_torque=args.max_torque,
-            max_speed=args.max_speed,
-            travel_min=args.travel[0],
-            travel_max=args.travel[1],
-            heartbeat_every=args.heartbeat_every,
-        )
-        drive = Drive(config)
+        if args.protocol == "odrive":
+            drive: Any = odrive_cli.make_drive(args)
+            config: Any = drive.config
+        else:
+            config, drive = _rtctl_drive(args)
         pty_slave = -1
         if args.transport in ("serial-pty", "slcan-pty"):
             master, pty_slave, path = open_pty()
@@ -212,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def report(drive: Drive, transport: Transport, loop: dict[str, int]) -> dict[str, Any]:
+def report(drive: Any, transport: Transport, loop: dict[str, int]) -> dict[str, Any]:
     """The exit report: loop figures, drive counters, reject reasons, transport counts."""
     c = drive.counters
     tr: dict[str, Any] = dataclasses.asdict(transport.stats)

@@ -30,10 +30,12 @@ within ±1 turn) latches POSITION_LIMIT_VIOLATION, a non-finite plant state SYST
 Estop latches ESTOP_REQUESTED from any state.
 
 Cyclic messages: Get_Encoder_Estimates every tick (the tick is ``encoder_msg_rate_ms``, an
-integer number of ms, so 1 kHz at most), Heartbeat every ``heartbeat_msg_rate_ms``. The position
-estimate is the encoder's: the nearest of ``cpr`` counts per revolution, in rev as float32; the
-velocity estimate is the true speed in rev/s as float32 (a real ODrive's PLL estimate is
-noisier).
+integer number of ms, so 1 kHz at most), Heartbeat every ``heartbeat_msg_rate_ms``. The
+estimates are an ODrive's: its encoder estimator is a phase-locked loop on the encoder count
+(``cpr`` counts per revolution), run at ``PLL_RATE_HZ`` with gains ``kp = 2 bandwidth``,
+``ki = kp² / 4`` (encoder.config.bandwidth, 1000 rad/s by default), and Pos_Estimate /
+Vel_Estimate are its state in rev and rev/s as float32. The plant is integrated at the PLL
+rate, so the PLL sees the count at each of its steps.
 
 Timing (zero-order hold, as rtctl_drive): ``tick`` number ``k`` advances the plant from
 ``t_{k-1}`` to ``t_k`` under the torque set at tick ``k - 1``, samples, checks, then sets the
@@ -47,7 +49,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 
 from firmware_sim.drives.lockstep import LockstepDrive
-from hal.codecs.encoder import TWO_PI, float32, increments
+from hal.codecs.encoder import float32, increments
 from hal.errors import ConfigError
 from hal.protocols.odrive import (
     HOST_MESSAGES,
@@ -76,6 +78,7 @@ from hal.transport import Transport
 from hal.watchdog import DEFAULT_WATCHDOG_S
 
 NS_PER_MS = 1_000_000
+PLL_RATE_HZ = 8000  # an ODrive's estimator loop (its current-control rate), Hz
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,7 @@ class ODriveConfig:
     encoder_msg_rate_ms: int = 1  # [axis.config.can.encoder_msg_rate_ms] ms, also the tick
     heartbeat_msg_rate_ms: int = 100  # [axis.config.can.heartbeat_msg_rate_ms] ms
     cpr: int = 8192  # encoder counts per revolution
+    encoder_bandwidth: float = 1000.0  # [axis.encoder.config.bandwidth] rad/s, the PLL's
     torque_limit: float = 0.5  # [axis.motor.config.torque_lim] N·m
     enable_watchdog: bool = True  # [axis.config.enable_watchdog] (ODrive's default is False)
     watchdog_timeout: float = DEFAULT_WATCHDOG_S  # [axis.config.watchdog_timeout] s
@@ -126,7 +130,7 @@ class ODriveConfig:
             raise ConfigError("odrive.cpr", self.cpr, "an integer 4..16777216 counts/rev")
         if not isinstance(self.enable_watchdog, bool):
             raise ConfigError("odrive.enable_watchdog", self.enable_watchdog, "true or false")
-        for name in ("torque_limit", "max_speed", "watchdog_timeout"):
+        for name in ("torque_limit", "max_speed", "watchdog_timeout", "encoder_bandwidth"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"odrive.{name}", v, "a finite number > 0")
@@ -197,7 +201,13 @@ class ODriveDrive:
         self._period_s = config.period_ns * 1e-9
         self._p = config.rig.plant.to_array()
         self._x = config.rig.plant.initial_state()
-        plant.advance(self._p, self._x.copy(), 0.0, self._period_s)  # compile before tick 0
+        self._steps = max(1, int(round(self._period_s * PLL_RATE_HZ)))
+        self._h = self._period_s / self._steps  # s, PLL (and plant) step
+        kp = 2.0 * config.encoder_bandwidth
+        self._kp_h = kp * self._h
+        self._ki_h = 0.25 * kp * kp * self._h
+        plant.advance(self._p, self._x.copy(), 0.0, self._h)  # compile before tick 0
+        self._pll_reset()
         self._state = AxisState.IDLE
         self._error = 0
         self._procedure = int(ProcedureResult.SUCCESS)
@@ -249,6 +259,28 @@ class ODriveDrive:
         """Put the load at (θ rad, ω rad/s): a rig left where the last run ended."""
         self._x[0] = theta
         self._x[1] = omega
+        self._pll_reset()
+
+    def _pll_reset(self) -> None:
+        """Lock the PLL on the current count (what an ODrive does at start-up)."""
+        self._pll_pos = float(increments(float(self._x[0]), self.config.cpr))  # counts
+        self._pll_vel = 0.0  # counts/s
+
+    def _advance(self) -> None:
+        """One period of plant and encoder PLL, in PLL steps (ODrive's estimator update)."""
+        x, p, h, cpr = self._x, self._p, self._h, self.config.cpr
+        u = self._torque
+        pos, vel = self._pll_pos, self._pll_vel
+        for _ in range(self._steps):
+            plant.advance(p, x, u, h)
+            theta = float(x[0])
+            if not math.isfinite(theta):
+                return
+            pos += h * vel
+            delta = increments(theta, cpr) - math.floor(pos)
+            pos += self._kp_h * delta
+            vel += self._ki_h * delta
+        self._pll_pos, self._pll_vel = pos, vel
 
     # ------------------------------------------------------------------ input
     def handle(self, frame: Frame, now_ns: int) -> HandleResult:
@@ -330,7 +362,7 @@ class ODriveDrive:
         k = self._tick
         x = self._x
         if k > 0:
-            plant.advance(self._p, x, self._torque, self._period_s)
+            self._advance()
         theta = float(x[0])
         omega = float(x[1])
         cfg = self.config
@@ -351,8 +383,8 @@ class ODriveDrive:
         self._torque = self._input_torque if closed else 0.0
         out = []
         if math.isfinite(theta) and math.isfinite(omega):
-            pos = float32(increments(theta, cfg.cpr) / cfg.cpr)
-            out.append(make_encoder_estimates(self._node, pos, float32(omega / TWO_PI)))
+            pos = float32(self._pll_pos / cfg.cpr)
+            out.append(make_encoder_estimates(self._node, pos, float32(self._pll_vel / cfg.cpr)))
             self.counters.estimates_sent += 1
         if k % cfg.heartbeat_every == 0:
             out.append(self.heartbeat())

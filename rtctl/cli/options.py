@@ -36,7 +36,7 @@ def add_config_options(p: argparse.ArgumentParser) -> None:
     """The options that shape a configuration (``rtctl run`` and ``rtctl config show``)."""
     p.add_argument("--controller", "-c", choices=LAW_NAMES, help="control law (default: pid)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration file")
-    p.add_argument("--hal", metavar="NAME", help="HAL backend: sim (default), can, serial")
+    p.add_argument("--hal", metavar="NAME", help="HAL backend: sim (default), can, serial, odrive")
     p.add_argument(
         "--clock",
         choices=CLOCKS,
@@ -93,7 +93,7 @@ def add_config_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--bitrate", type=int, help="CAN bitrate, bit/s")
     g.add_argument("--port", help="serial port (device or pty)")
     g.add_argument("--baudrate", type=int, help="serial baud rate")
-    g.add_argument("--node", type=int, help="drive node id (default 1)")
+    g.add_argument("--node", type=int, help="drive node id (default 1; odrive: 0)")
     g.add_argument("--host-node", dest="host", type=int, help="this host's node id (default 62)")
     g.add_argument("--udp-port", dest="udp_port", type=int, help="udp_multicast port")
     g.add_argument("--pace", choices=("drive", "host"), help="who paces the loop over a link")
@@ -146,8 +146,10 @@ def config_from_args(args: argparse.Namespace) -> Any:
     hal_name = (
         data.get("hal", {}).get("name", "sim") if isinstance(data.get("hal"), dict) else "sim"
     )
-    if hal_name in ("can", "serial") and "clock" not in data.get("loop", {}):
+    if hal_name in ("can", "serial", "odrive") and "clock" not in data.get("loop", {}):
         data.setdefault("loop", {})["clock"] = "realtime"
+    if hal_name == "odrive" and not data.get("period_s"):  # its fastest sample rate, 1 kHz
+        data["period_s"] = 0.001  # (ODrive's cyclic messages are set in ms: hal.odrive_bridge)
     apply_sets(data, args.set)
     cfg = make_config(data)
     check_sets_used(cfg, args.set)
