@@ -45,7 +45,8 @@ def odrive_link(
         tr = drive_wrapper(tr)
     ld = ODriveLockstep(drive, tr, idle_tick_s=idle_tick_s)
     with ld:
-        yield {"interface": "virtual", "channel": ch, "node": drive.config.node, **LOCKSTEP_OPTS}, ld
+        opts = {"interface": "virtual", "channel": ch, "node": drive.config.node}
+        yield {**opts, **LOCKSTEP_OPTS}, ld
     assert ld.error is None, ld.error
 
 
