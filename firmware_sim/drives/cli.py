@@ -148,12 +148,12 @@ def ready_line(args: argparse.Namespace, config: Any, pty: str) -> str:
         if args.interface == "udp_multicast":
             where += f" port {args.udp_port}"
             opts += f" --udp-port {args.udp_port}"
-    tail = f"--node {config.node}"
+    what, tail = "drive", f"--node {config.node}"
     if args.protocol == "odrive":
         opts = opts.replace("--hal can", "--hal odrive")
-        tail = odrive_cli.connect_options(config)
+        what, tail = "ODrive axis", odrive_cli.connect_options(config)
     return (
-        f"firmware-sim: ready: {args.protocol} drive node {config.node} on {where}, period "
+        f"firmware-sim: ready: {what} node {config.node} on {where}, period "
         f"{config.period_ns / 1000:g} µs, watchdog {config.watchdog_ns / 1e6:g} ms; "
         f"connect with: rtctl run {opts} {tail}"
     )
