@@ -18,7 +18,9 @@ Lifecycle::
                  Set_Controller_Mode TORQUE_CONTROL + PASSTHROUGH
     enable       refuse an axis with an axis error (unless cleared at open); Set_Input_Torque 0
                  (an ODrive keeps its last input torque), Set_Axis_State CLOSED_LOOP_CONTROL,
-                 wait for a Heartbeat saying so (enable_timeout_s)
+                 wait for a Heartbeat saying so (enable_timeout_s), answering every estimate
+                 meanwhile with a zero set-point (the wait can be a whole heartbeat period,
+                 as long as a typical watchdog_timeout)
     disable      Set_Input_Torque 0, then Set_Axis_State IDLE — or Estop after a fault
 
 Samples carry no counter: ``seq`` counts the estimates received, so a lost estimate cannot be
@@ -138,6 +140,7 @@ class ODriveHal(CanHal):
         super()._reset_link_state()
         self._pos = self._vel = 0.0
         self._axis: od.Heartbeat | None = None
+        self._feeding = False  # enable(): answer each estimate with a zero set-point
         self.link_counters["axis_errors"] = 0
 
     @property
@@ -195,10 +198,17 @@ class ODriveHal(CanHal):
         self._fresh = False  # the loop's first tick uses an estimate that follows the request
         self._send(od.make_set_axis_state(self._node, od.AxisState.CLOSED_LOOP_CONTROL))
         closed = od.AxisState.CLOSED_LOOP_CONTROL
-        hb = self._wait(
-            lambda h: h.axis_state is closed or h.axis_error != 0,
-            self.options["enable_timeout_s"],
-        )
+        # the axis may be in closed loop long before its next heartbeat says so (up to
+        # heartbeat_msg_rate_ms, 100 ms by default = a typical watchdog_timeout): answer every
+        # estimate with a zero set-point meanwhile, so the handshake cannot trip the watchdog
+        self._feeding = True
+        try:
+            hb = self._wait(
+                lambda h: h.axis_state is closed or h.axis_error != 0,
+                self.options["enable_timeout_s"],
+            )
+        finally:
+            self._feeding = False
         if hb.axis_state is not closed:
             raise HalOperationError(
                 f"ODrive node {self._node} refused CLOSED_LOOP_CONTROL: {self._axis_text(hb)}"
@@ -258,6 +268,8 @@ class ODriveHal(CanHal):
             self._vel = msg.vel  # type: ignore[union-attr]
             self._rx_perf = rx_perf
             self._fresh = True
+            if self._feeding:  # per estimate, in frame order: deterministic in lockstep
+                self._send(od.make_set_input_torque(self._node, 0.0))
         elif kind is od.Heartbeat:
             self._heard_any = True
             self._on_axis_heartbeat(msg)  # type: ignore[arg-type]
@@ -270,6 +282,8 @@ class ODriveHal(CanHal):
         old = self._axis
         self._axis = m
         self._heartbeat = m  # type: ignore[assignment]  # BridgeHal.wait_heartbeat's view
+        if m.axis_error or m.axis_state is od.AxisState.CLOSED_LOOP_CONTROL:
+            self._feeding = False  # enable() has its answer
         if old is None or old.axis_state is not m.axis_state or old.axis_error != m.axis_error:
             prev = -1 if old is None else int(old.axis_state)
             self._event(Ev.AXIS_STATE, prev, int(m.axis_state), m.axis_error, m.procedure_result)

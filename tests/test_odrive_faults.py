@@ -223,7 +223,7 @@ def test_estop_from_another_master_stops_the_run():
     s = res.summary
     assert s["stop_reason"] == "fault" and "ESTOP_REQUESTED" in s["fault_text"], s
     assert ld.drive.state is AxisState.IDLE and ld.drive.counters.estops >= 1
-    assert 300 <= s["ticks"] <= 320  # seen at the next heartbeat
+    assert 280 <= s["ticks"] <= 320  # seen at the next heartbeat (enable sent a few too)
 
 
 def test_wrong_node_id_is_not_answered():
@@ -270,3 +270,13 @@ def test_fuzzed_frames_on_the_bus_change_nothing():
             assert ld.drive.axis_error == 0
     timing = res.layout.topic("/loop/timing").offset
     assert np.array_equal(rows[0][:, :timing], rows[1][:, :timing], equal_nan=True)
+
+
+def test_the_enable_handshake_cannot_trip_a_watchdog_shorter_than_the_heartbeat():
+    """CLOSED_LOOP_CONTROL is confirmed only by the next heartbeat (100 ms here); the host
+    answers every estimate meanwhile, so a 20 ms watchdog does not trip."""
+    c = cfg(0.2)
+    with odrive_link(c, watchdog_timeout=0.02, heartbeat_msg_rate_ms=100) as (opts, ld):
+        res, _, _ = run_on(c, opts)
+    assert res.summary["stop_reason"] == "completed", res.summary
+    assert ld.drive.counters.watchdog_trips == 0

@@ -78,11 +78,14 @@ def test_lockstep_log_replays_with_check(tmp_path):
 
 def test_the_move_starts_where_the_rig_is():
     c = cfg(0.3)
-    with odrive_link(c) as (opts, ld):
+    # enable() waits for the heartbeat that says CLOSED_LOOP_CONTROL, holding zero torque: the
+    # unheld load sags for up to one heartbeat period (10 ms here: 1.5 mrad)
+    with odrive_link(c, heartbeat_msg_rate_ms=10) as (opts, ld):
         ld.drive.set_rig(0.3)  # left there by an earlier run
         res, sink, _ = run_on(c, opts)
     ctrl = topic(res, sink, TOPIC_CTRL)
-    assert abs(ctrl["theta_d"][0] - 0.3) < 1e-3 and ctrl["theta_d"][0] == ctrl["theta"][0]
+    assert ctrl["theta_d"][0] == ctrl["theta"][0]  # the first sample is the start
+    assert abs(ctrl["theta_d"][0] - 0.3) < 3e-3
     assert res.summary["max_abs_error_deg"] < 0.5  # no 17° jump
 
 

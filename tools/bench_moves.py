@@ -4,6 +4,7 @@
     python tools/bench_moves.py --moves 3 --links udp --duration 5
     python tools/bench_moves.py --rt                # both processes SCHED_FIFO, pinned apart
     python tools/bench_moves.py --host-args="--busy-wait" --drive-args="--spin-us 0"
+    python tools/bench_moves.py --protocol odrive --links udp   # ODrive CAN Simple at 1 kHz
 
 Each move starts the drive emulator (``python -m firmware_sim``, its defaults) and then
 ``rtctl run --controller pid --hal ...`` (its defaults: drive-paced, realtime clock, MCAP log),
@@ -79,8 +80,34 @@ def _start_rtctl(link: str, seconds: float, extra: list[str]) -> tuple[subproces
     return proc, flags
 
 
+def _start_odrive(
+    link: str, seconds: float, extra: list[str]
+) -> tuple[subprocess.Popen, list[str]]:
+    """An emulated ODrive axis (node 0, 1 kHz: its fastest integer-ms estimate rate)."""
+    cmd = [sys.executable, "-m", "firmware_sim", "--protocol", "odrive", "--duration",
+           str(seconds), *extra]  # fmt: skip
+    if link == "udp":
+        group, port = random_group()
+        cmd += ["--transport", "can", "--interface", "udp_multicast", "--channel", group,
+                "--udp-port", str(port)]  # fmt: skip
+    elif link == "slcan":
+        cmd += ["--transport", "slcan-pty"]
+    else:
+        raise ValueError(link)
+    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    if link == "udp":
+        flags = ["--hal", "odrive", "--interface", "udp_multicast", "--channel", group,
+                 "--udp-port", str(port)]  # fmt: skip
+    else:
+        path = proc.stdout.readline().decode().strip()
+        flags = ["--hal", "odrive", "--interface", "slcan", "--channel", path,
+                 "--bitrate", "1000000"]  # fmt: skip
+    return proc, flags + ["--node", "0", "--period", "0.001"]
+
+
 PROTOCOLS: dict[str, Protocol] = {
     "rtctl": Protocol("rtctl", ("udp", "serial", "slcan"), _start_rtctl),
+    "odrive": Protocol("odrive", ("udp", "slcan"), _start_odrive),
 }
 
 

@@ -357,8 +357,8 @@ class ODriveDrive:
 
     # ------------------------------------------------------------------ one period
     def tick(self, now_ns: int) -> list[Frame]:
-        """Advance the plant one period, check, set the torque; the frames to send now:
-        Get_Encoder_Estimates, then a Heartbeat when due."""
+        """Advance the plant one period, check, set the torque; the frames to send now: a
+        Heartbeat when due, then Get_Encoder_Estimates."""
         k = self._tick
         x = self._x
         if k > 0:
@@ -382,13 +382,13 @@ class ODriveDrive:
         closed = self._state is AxisState.CLOSED_LOOP_CONTROL and self._closed_torque()
         self._torque = self._input_torque if closed else 0.0
         out = []
+        if k % cfg.heartbeat_every == 0:
+            out.append(self.heartbeat())
+            self.counters.heartbeats_sent += 1
         if math.isfinite(theta) and math.isfinite(omega):
             pos = float32(self._pll_pos / cfg.cpr)
             out.append(make_encoder_estimates(self._node, pos, float32(self._pll_vel / cfg.cpr)))
             self.counters.estimates_sent += 1
-        if k % cfg.heartbeat_every == 0:
-            out.append(self.heartbeat())
-            self.counters.heartbeats_sent += 1
         self._tick = k + 1
         self.counters.ticks += 1
         return out
