@@ -276,7 +276,30 @@ def test_the_enable_handshake_cannot_trip_a_watchdog_shorter_than_the_heartbeat(
     """CLOSED_LOOP_CONTROL is confirmed only by the next heartbeat (100 ms here); the host
     answers every estimate meanwhile, so a 20 ms watchdog does not trip."""
     c = cfg(0.2)
-    with odrive_link(c, watchdog_timeout=0.02, heartbeat_msg_rate_ms=100) as (opts, ld):
-        res, _, _ = run_on(c, opts)
+    # idle_tick_s: the drive's time goes on while the host waits (else lockstep stops it)
+    with odrive_link(c, idle_tick_s=0.005, watchdog_timeout=0.02, heartbeat_msg_rate_ms=100) as (
+        opts,
+        ld,
+    ):
+        res, _, _ = run_on(c, {**opts, "enable_timeout_s": 5.0})
     assert res.summary["stop_reason"] == "completed", res.summary
     assert ld.drive.counters.watchdog_trips == 0
+
+
+def test_the_axis_leaving_closed_loop_without_an_error_stops_the_run():
+    c = cfg(1.0)
+    sent = [0]
+
+    def idle_at_300(f: Frame) -> list[Frame]:  # another master sets the axis IDLE
+        if f.arbitration_id & 0x1F == Cmd.SET_INPUT_TORQUE:
+            sent[0] += 1
+            if sent[0] == 300:
+                return [f, od.make_set_axis_state(0, AxisState.IDLE)]
+        return [f]
+
+    with odrive_link(c, heartbeat_msg_rate_ms=10) as (opts, ld):
+        res, _, _ = run_on(c, opts, transport_wrapper=lambda tr: HostTap(tr, idle_at_300))
+    s = res.summary
+    assert s["stop_reason"] == "fault" and s["fault"] == "drive_fault", s
+    assert "left CLOSED_LOOP_CONTROL on its own (axis state IDLE), no axis error" in s["fault_text"]
+    assert ld.drive.axis_error == AxisError.ESTOP_REQUESTED  # the host's Estop after the fault
