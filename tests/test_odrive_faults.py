@@ -303,3 +303,24 @@ def test_the_axis_leaving_closed_loop_without_an_error_stops_the_run():
     assert s["stop_reason"] == "fault" and s["fault"] == "drive_fault", s
     assert "left CLOSED_LOOP_CONTROL on its own (axis state IDLE), no axis error" in s["fault_text"]
     assert ld.drive.axis_error == AxisError.ESTOP_REQUESTED  # the host's Estop after the fault
+
+
+def test_no_estimates_for_link_timeout_is_a_lost_link_even_with_heartbeats():
+    c = cfg(2.0)
+    n = [0]
+
+    def drop_estimates_after_300(f: Frame) -> list[Frame]:  # the drive's sends
+        if f.arbitration_id & 0x1F == Cmd.GET_ENCODER_ESTIMATES:
+            n[0] += 1
+            if n[0] > 300:
+                return []
+        return [f]
+
+    wrap = lambda tr: HostTap(tr, drop_estimates_after_300)  # noqa: E731
+    with odrive_link(c, drive_wrapper=wrap, heartbeat_msg_rate_ms=10) as (opts, ld):
+        res, _, hal = run_on(c, {**opts, "link_timeout_s": 0.2, "read_timeout_s": 0.0})
+    s = res.summary
+    assert s["stop_reason"] == "fault" and s["fault"] == "link_lost", s
+    assert s["fault_text"].startswith("link lost: no frame from the drive for")
+    assert hal.link_counters["heartbeats"] > 20  # heartbeats kept coming: not enough
+    assert ld.drive.counters.estops == 1  # the host latched the stop on the drive
