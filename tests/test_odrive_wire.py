@@ -193,3 +193,13 @@ def test_fault_sentences_name_the_error():
     assert "VELOCITY_LIMIT_VIOLATION|POSITION_LIMIT_VIOLATION" in s and "IDLE" in s
     assert "left CLOSED_LOOP_CONTROL" in od.describe_fault(0, 1)
     assert "0x80000000" in od.describe_fault(0x80000000, float("nan"))
+
+
+def test_axis_state_events_name_the_states():
+    from hal.events import Ev, Event
+
+    j = Event(3, 0, Ev.AXIS_STATE, (1.0, 8.0, 0.0, 0.0)).to_json()
+    assert j["event"] == "axis_state" and j["axis_state"] == "closed_loop_control"
+    assert j["old_axis_state"] == "idle" and j["axis_error"] == 0
+    j = Event(3, 0, Ev.AXIS_STATE, (-1.0, 1.0, float(0x01000000), 0.0)).to_json()
+    assert j["old_axis_state"] == -1 and j["axis_error"] == 0x01000000
