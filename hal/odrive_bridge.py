@@ -31,7 +31,9 @@ Health from the Heartbeat: an axis error, or the axis leaving CLOSED_LOOP_CONTRO
 has it enabled → Ev.AXIS_STATE on /events, ``fault_report`` = FaultReport(DRIVE_FAULT, axis error
 bits, axis state, odrive.PROTOCOL_ID), every later read/write returns FAULT: the loop stops with
 zero torque and says it plainly ("drive watchdog: ODrive axis error WATCHDOG_TIMER_EXPIRED ...").
-No estimate for ``link_timeout_s`` → LINK_LOST the same way. Either fault ends with an Estop.
+No estimate for ``link_timeout_s`` → LINK_LOST the same way; no Heartbeat for
+``heartbeat_timeout_s`` while estimates still arrive → DRIVE_FAULT ``HEARTBEAT_LOST`` (the axis'
+health can no longer be seen). Every fault ends with an Estop.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ ODRIVE_DEFAULTS: dict[str, Any] = {
     "torque_limit": 0.5,  # N·m: the largest |Set_Input_Torque| sent (keep <= motor torque_lim)
     "clear_errors": False,  # send Clear_Errors at open (only after finding the cause)
     "velocity": "device",  # velocity for the law: device (Vel_Estimate), observer, difference
+    "heartbeat_timeout_s": 1.0,  # s enabled without a Heartbeat: fault (0: off)
 }
 _UNKNOWN = (od.RejectReason.UNKNOWN_CMD, od.RejectReason.BAD_ID)
 
@@ -98,6 +101,8 @@ class ODriveHal(CanHal):
     def __init__(self, options: dict[str, Any], rig: Any, period_s: float, **kw: Any) -> None:
         self.encoder_msg_rate_ms = check_period(period_s)
         super().__init__(options, rig, period_s, **kw)
+        hb = self.options["heartbeat_timeout_s"]
+        self._hb_timeout_ns = int(hb * 1e9) if hb > 0 else 1 << 62
 
     # ------------------------------------------------------------------ options (no I/O)
     @classmethod
@@ -115,6 +120,7 @@ class ODriveHal(CanHal):
     def _validate_link(cls, out: dict[str, Any]) -> None:
         CanHal._validate_link(out)
         _float_opt(out, "torque_limit", 1e-6, 1e4, "N·m")
+        _float_opt(out, "heartbeat_timeout_s", 0.0, 600.0)
         if not isinstance(out["clear_errors"], bool):
             raise ConfigError("hal.clear_errors", out["clear_errors"], "true or false")
         if out["velocity"] not in VELOCITY_SOURCES:
@@ -141,6 +147,7 @@ class ODriveHal(CanHal):
         self._pos = self._vel = 0.0
         self._axis: od.Heartbeat | None = None
         self._feeding = False  # enable(): answer each estimate with a zero set-point
+        self._hb_perf = 0  # perf_counter_ns of the last Heartbeat
         self.link_counters["axis_errors"] = 0
 
     @property
@@ -231,6 +238,13 @@ class ODriveHal(CanHal):
         sample[SMP_W0] = self._pos  # Pos_Estimate, rev
         sample[SMP_W1] = self._vel  # Vel_Estimate, rev/s
         sample[SMP_W2] = math.nan  # no torque estimate in Get_Encoder_Estimates
+        silent = self._rx_perf - self._hb_perf
+        if silent > self._hb_timeout_ns and self.state is State.ENABLED and not self._faulted:
+            self._faulted = True
+            self.link_counters["link_lost"] += 1
+            self.fault_report = FaultReport(
+                FaultCode.DRIVE_FAULT, od.HEARTBEAT_LOST, silent * 1e-9, od.PROTOCOL_ID
+            )
 
     def _write(self, cmd: int | float, tick: int) -> Status:
         if tick >= 0:
@@ -272,6 +286,7 @@ class ODriveHal(CanHal):
                 self._send(od.make_set_input_torque(self._node, 0.0))
         elif kind is od.Heartbeat:
             self._heard_any = True
+            self._hb_perf = rx_perf
             self._on_axis_heartbeat(msg)  # type: ignore[arg-type]
         else:
             c["host_frames"] += 1  # our own echo (udp_multicast) or another master

@@ -18,7 +18,12 @@ from rtctl.core.run import run
 from rtctl.core.sinks import MemorySink
 
 #: generous timeouts: they only stop a broken test from hanging, the lockstep run never waits
-LOCKSTEP_OPTS = {"read_timeout_s": 10.0, "link_timeout_s": 20.0, "open_timeout_s": 10.0}
+LOCKSTEP_OPTS = {
+    "read_timeout_s": 10.0,
+    "link_timeout_s": 20.0,
+    "open_timeout_s": 10.0,
+    "heartbeat_timeout_s": 20.0,
+}
 
 
 def cfg(duration: float = 0.5, **extra: Any):

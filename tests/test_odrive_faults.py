@@ -324,3 +324,25 @@ def test_no_estimates_for_link_timeout_is_a_lost_link_even_with_heartbeats():
     assert s["fault_text"].startswith("link lost: no frame from the drive for")
     assert hal.link_counters["heartbeats"] > 20  # heartbeats kept coming: not enough
     assert ld.drive.counters.estops == 1  # the host latched the stop on the drive
+
+
+def test_no_heartbeat_for_heartbeat_timeout_stops_the_run():
+    """Estimates keep coming but the heartbeats stop: the axis' health is unknown, so stop."""
+    c = cfg(3.0)
+
+    def drop_heartbeats_after_5(f: Frame) -> list[Frame]:  # the drive's sends
+        if f.arbitration_id & 0x1F == Cmd.HEARTBEAT:
+            n[0] += 1
+            if n[0] > 5:
+                return []
+        return [f]
+
+    n = [0]
+    wrap = lambda tr: HostTap(tr, drop_heartbeats_after_5)  # noqa: E731
+    with odrive_link(c, drive_wrapper=wrap, heartbeat_msg_rate_ms=10) as (opts, ld):
+        res, _, hal = run_on(c, {**opts, "heartbeat_timeout_s": 0.2})
+    s = res.summary
+    assert s["stop_reason"] == "fault" and s["fault"] == "drive_fault", s
+    assert s["fault_text"].startswith("no Heartbeat from the ODrive for")
+    assert hal.link_counters["samples"] > s["ticks"] - 5  # the estimates kept coming
+    assert ld.drive.counters.estops == 1

@@ -428,10 +428,20 @@ def error_names(axis_error: int) -> str:
     return "|".join(n for n in names if n) or "NONE"
 
 
+#: the fault "number" of a host that stopped hearing Heartbeats (``detail``: the silence, s)
+HEARTBEAT_LOST = -1
+
+
 def describe_fault(axis_error: int, axis_state: float) -> str:
     """One plain sentence for the heartbeat's ``axis_error`` bits and ``axis_state``.
 
-    ``axis_state`` NaN: unknown (the fault was not seen in a heartbeat)."""
+    ``axis_state`` NaN: unknown (the fault was not seen in a heartbeat). ``axis_error``
+    :data:`HEARTBEAT_LOST`: no Heartbeat for ``axis_state`` seconds."""
+    if int(axis_error) == HEARTBEAT_LOST:
+        return (
+            f"no Heartbeat from the ODrive for {axis_state * 1e3:.1f} ms (hal.heartbeat_timeout_s)"
+            ": its axis errors cannot be seen (heartbeat_msg_rate_ms 0, or the frames are lost)"
+        )
     st = _STATES.get(int(axis_state)) if math.isfinite(axis_state) else None
     where = f" (axis state {st.name})" if st is not None else ""
     err = int(axis_error)
