@@ -149,6 +149,7 @@ class ODriveHal(CanHal):
         self._feeding = False  # enable(): answer each estimate with a zero set-point
         self._hb_perf = 0  # perf_counter_ns of the last Heartbeat
         self.link_counters["axis_errors"] = 0
+        self.link_counters["heartbeat_lost"] = 0
 
     @property
     def axis_heartbeat(self) -> od.Heartbeat | None:
@@ -241,7 +242,7 @@ class ODriveHal(CanHal):
         silent = self._rx_perf - self._hb_perf
         if silent > self._hb_timeout_ns and self.state is State.ENABLED and not self._faulted:
             self._faulted = True
-            self.link_counters["link_lost"] += 1
+            self.link_counters["heartbeat_lost"] += 1
             self.fault_report = FaultReport(
                 FaultCode.DRIVE_FAULT, od.HEARTBEAT_LOST, silent * 1e-9, od.PROTOCOL_ID
             )

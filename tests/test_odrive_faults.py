@@ -345,4 +345,5 @@ def test_no_heartbeat_for_heartbeat_timeout_stops_the_run():
     assert s["stop_reason"] == "fault" and s["fault"] == "drive_fault", s
     assert s["fault_text"].startswith("no Heartbeat from the ODrive for")
     assert hal.link_counters["samples"] > s["ticks"] - 5  # the estimates kept coming
+    assert hal.link_counters["heartbeat_lost"] == 1
     assert ld.drive.counters.estops == 1
