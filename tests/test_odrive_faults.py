@@ -330,15 +330,15 @@ def test_no_heartbeat_for_heartbeat_timeout_stops_the_run():
     """Estimates keep coming but the heartbeats stop: the axis' health is unknown, so stop."""
     c = cfg(3.0)
 
-    def drop_heartbeats_after_5(f: Frame) -> list[Frame]:  # the drive's sends
-        if f.arbitration_id & 0x1F == Cmd.HEARTBEAT:
+    def drop_heartbeats_after_200_ticks(f: Frame) -> list[Frame]:  # the drive's sends
+        if f.arbitration_id & 0x1F == Cmd.GET_ENCODER_ESTIMATES:
             n[0] += 1
-            if n[0] > 5:
-                return []
+        elif f.arbitration_id & 0x1F == Cmd.HEARTBEAT and n[0] > 200:
+            return []
         return [f]
 
     n = [0]
-    wrap = lambda tr: HostTap(tr, drop_heartbeats_after_5)  # noqa: E731
+    wrap = lambda tr: HostTap(tr, drop_heartbeats_after_200_ticks)  # noqa: E731
     with odrive_link(c, drive_wrapper=wrap, heartbeat_msg_rate_ms=10) as (opts, ld):
         res, _, hal = run_on(c, {**opts, "heartbeat_timeout_s": 0.2})
     s = res.summary
