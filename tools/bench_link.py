@@ -2,6 +2,7 @@
 
     .venv/bin/python tools/bench_link.py                      # udp_multicast, serial pty, slcan pty
     .venv/bin/python tools/bench_link.py --links udp --seconds 10
+    .venv/bin/python tools/bench_link.py --protocol odrive --links udp slcan   # ODrive, 1 kHz
 
 Each link is run as the real system runs it, two processes:
 
@@ -100,12 +101,13 @@ def host(opts: dict, seconds: float) -> dict:
     import hal as hal_registry
 
     name = opts.pop("name")
-    cfg = make_config({"controller": "pid", "hal": {"name": name}})
+    period = {"period_s": 0.001} if name == "odrive" else {}  # ODrive: 1 kHz at most
+    cfg = make_config({"controller": "pid", "hal": {"name": name}, **period})
     h = hal_registry.get_backend(name)({**opts, "open_timeout_s": 30.0}, cfg.rig, cfg.period)
     n = int(seconds / cfg.period)
     cpu = np.zeros(n, np.int64)
     a2w = np.full(n, -1, np.int64)
-    sample = np.zeros(N_SAMPLE, np.int64)
+    sample = np.zeros(N_SAMPLE, np.float64 if name == "odrive" else np.int64)
     tcpu = time.thread_time_ns
     perf = time.perf_counter_ns
     h.open(RealtimeClock())
@@ -140,8 +142,10 @@ def host(opts: dict, seconds: float) -> dict:
     }
 
 
-def bench(link: str, seconds: float) -> dict:
-    proc, opts = start_emulator(link, seconds + 60, "--measure-cpu")
+def bench(link: str, seconds: float, protocol: str = "rtctl") -> dict:
+    proc, opts = start_emulator(link, seconds + 60, "--measure-cpu", "--protocol", protocol)
+    if protocol == "odrive":
+        opts["name"] = "odrive"
     try:
         res = host(opts, seconds)
     finally:
@@ -154,11 +158,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--links", nargs="+", default=["udp", "serial", "slcan"])
     p.add_argument("--seconds", type=float, default=5.0)
+    p.add_argument("--protocol", choices=("rtctl", "odrive"), default="rtctl")
     args = p.parse_args(argv)
     with open("/proc/loadavg") as fh:
-        print(f"load average before: {fh.read().strip()}  (2 kHz, {args.seconds:g} s per link)")
+        rate = "1 kHz, odrive" if args.protocol == "odrive" else "2 kHz"
+        print(f"load average before: {fh.read().strip()}  ({rate}, {args.seconds:g} s per link)")
     for link in args.links:
-        r = bench(link, args.seconds)
+        r = bench(link, args.seconds, args.protocol)
         e = r["emulator"]
         loop = e.get("loop", {})
         c = r["cpu"]
