@@ -48,6 +48,9 @@ import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
+import numpy as np
+from numba import njit
+
 from firmware_sim.drives.lockstep import LockstepDrive
 from hal.codecs.encoder import float32, increments
 from hal.errors import ConfigError
@@ -147,6 +150,36 @@ class ODriveConfig:
         self.rig.validate()
 
 
+@njit(cache=True)
+def advance_with_pll(
+    p: np.ndarray,
+    x: np.ndarray,
+    u: float,
+    h: float,
+    steps: int,
+    cpr: int,
+    kp_h: float,
+    ki_h: float,
+    pll: np.ndarray,
+) -> None:
+    """Advance the plant ``x`` by ``steps`` steps of ``h`` s at torque ``u`` and run the encoder
+    PLL ``pll = [position counts, velocity counts/s]`` on the count (hal.codecs.encoder's
+    nearest count) after each step, as an ODrive's encoder estimator does::
+
+        pos += h vel;  delta = count - floor(pos);  pos += kp h delta;  vel += ki h delta
+    """
+    scale = cpr / (2.0 * math.pi)
+    for _ in range(steps):
+        plant.advance(p, x, u, h)
+        theta = x[0]
+        if not math.isfinite(theta):
+            return
+        pll[0] += h * pll[1]
+        delta = math.floor(theta * scale + 0.5) - math.floor(pll[0])
+        pll[0] += kp_h * delta
+        pll[1] += ki_h * delta
+
+
 class HandleResult(IntEnum):
     """What ODriveDrive.handle() did with a frame (each has a counter)."""
 
@@ -206,7 +239,9 @@ class ODriveDrive:
         kp = 2.0 * config.encoder_bandwidth
         self._kp_h = kp * self._h
         self._ki_h = 0.25 * kp * kp * self._h
-        plant.advance(self._p, self._x.copy(), 0.0, self._h)  # compile before tick 0
+        self._pll = np.zeros(2)
+        # compile (or load) before tick 0, on scratch copies
+        advance_with_pll(self._p, self._x.copy(), 0.0, self._h, 1, 4, 0.0, 0.0, self._pll)
         self._pll_reset()
         self._state = AxisState.IDLE
         self._error = 0
@@ -268,19 +303,13 @@ class ODriveDrive:
 
     def _advance(self) -> None:
         """One period of plant and encoder PLL, in PLL steps (ODrive's estimator update)."""
-        x, p, h, cpr = self._x, self._p, self._h, self.config.cpr
-        u = self._torque
-        pos, vel = self._pll_pos, self._pll_vel
-        for _ in range(self._steps):
-            plant.advance(p, x, u, h)
-            theta = float(x[0])
-            if not math.isfinite(theta):
-                return
-            pos += h * vel
-            delta = increments(theta, cpr) - math.floor(pos)
-            pos += self._kp_h * delta
-            vel += self._ki_h * delta
-        self._pll_pos, self._pll_vel = pos, vel
+        pll = self._pll
+        pll[0], pll[1] = self._pll_pos, self._pll_vel
+        advance_with_pll(
+            self._p, self._x, self._torque, self._h, self._steps, self.config.cpr,
+            self._kp_h, self._ki_h, pll,
+        )  # fmt: skip
+        self._pll_pos, self._pll_vel = float(pll[0]), float(pll[1])
 
     # ------------------------------------------------------------------ input
     def handle(self, frame: Frame, now_ns: int) -> HandleResult:
