@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from hal.base import Status
-from hal.protocols import rtctl_drive
+from hal.protocols import cia402, rtctl_drive
 
 
 class FaultCode(IntEnum):
@@ -42,6 +42,7 @@ class FaultCode(IntEnum):
 #: protocol id -> (name, describe_fault(number, detail) -> sentence)
 PROTOCOLS: dict[int, tuple[str, Callable[[int, float], str]]] = {
     rtctl_drive.PROTOCOL_ID: (rtctl_drive.PROTOCOL_NAME, rtctl_drive.describe_fault),
+    cia402.PROTOCOL_ID: (cia402.PROTOCOL_NAME, cia402.describe_fault),
 }
 
 
