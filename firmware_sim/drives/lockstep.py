@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import threading
 from types import TracebackType
+from typing import Any
 
 from firmware_sim.drives.rtctl_drive import Drive
 from hal.protocols.rtctl_drive import Cmd
@@ -36,7 +37,7 @@ class LockstepDrive:
 
     def __init__(
         self,
-        drive: Drive,
+        drive: Drive | Any,
         transport: Transport,
         poll_s: float = 0.02,
         idle_tick_s: float | None = None,
@@ -50,7 +51,13 @@ class LockstepDrive:
         self.error: BaseException | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="lockstep-drive", daemon=True)
-        self._ids = {(drive.config.node << 5) | c for c in _STEP_CMDS}
+        # the frames that step the drive: the rtctl protocol's commands, or the emulator's own
+        # ``step_ids`` (CiA 402: the SYNC); ``take_immediate()`` (if the emulator has it) gives
+        # the frames it answers at once, between ticks (SDO replies)
+        self._ids = getattr(drive, "step_ids", None) or {
+            (drive.config.node << 5) | c for c in _STEP_CMDS
+        }
+        self._immediate = getattr(drive, "take_immediate", None)
 
     def start(self) -> LockstepDrive:
         self._thread.start()
@@ -95,6 +102,8 @@ class LockstepDrive:
                     self.frames_in += 1
                     # handled at the end of the last period: acts from the next tick
                     self.drive.handle(f, self.ticks * period - 1)
+                    if self._immediate is not None and (now := self._immediate()):
+                        self.transport.send(now)
                     if f.arbitration_id in self._ids:
                         commanded = True
                         self._step()
