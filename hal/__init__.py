@@ -18,6 +18,7 @@ _BUILTIN = {
     "sim": "hal.sim.backend:SimHal",
     "can": "hal.can_bridge:CanHal",
     "serial": "hal.serial_bridge:SerialHal",
+    "cia402": "hal.cia402_bridge:Cia402Hal",
 }
 
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from hal.faults import FaultCode, fault_sentence
+from hal.protocols.cia402 import PowerState
 from hal.protocols.rtctl_drive import DriveFault, DriveState
 
 
@@ -29,6 +30,9 @@ class Ev(IntEnum):
     LINK_STATS = 12  # a0 lost, a1 duplicated, a2 late, a3 crc errors (totals)
     SCHEDULING = 13  # a0 1 if SCHED_FIFO active, a1 priority, a2 pinned CPU (-1 none)
     WRITER_NOTE = 14  # a0 WriterNote
+    # a0 old, a1 new hal.protocols.cia402.PowerState (-1: unknown/unchanged), a2 EMCY error code,
+    # a3 statusword (EMCY: error register)
+    DRIVE_STATE_402 = 15
 
 
 class StopReason(IntEnum):
@@ -62,6 +66,7 @@ SEVERITY = {
     Ev.LINK_STATS: "info",
     Ev.SCHEDULING: "info",
     Ev.WRITER_NOTE: "error",
+    Ev.DRIVE_STATE_402: "info",
 }
 
 ARG_NAMES: dict[Ev, tuple[str, ...]] = {
@@ -79,6 +84,7 @@ ARG_NAMES: dict[Ev, tuple[str, ...]] = {
     Ev.LINK_STATS: ("lost", "duplicated", "late", "crc_errors"),
     Ev.SCHEDULING: ("fifo", "priority", "cpu"),
     Ev.WRITER_NOTE: ("note",),
+    Ev.DRIVE_STATE_402: ("old_402", "new_402", "error_code", "statusword"),
 }
 
 ENUM_ARGS: dict[str, type[IntEnum]] = {
@@ -89,6 +95,8 @@ ENUM_ARGS: dict[str, type[IntEnum]] = {
     "new": DriveState,
     "action": PolicyAction,
     "note": WriterNote,
+    "old_402": PowerState,
+    "new_402": PowerState,
 }
 
 

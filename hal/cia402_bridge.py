@@ -1,0 +1,500 @@
+"""The ``cia402`` backend: a CiA 402 servo drive over CANopen, the host being the master.
+
+Set-up (``open``) goes through canopen (hal.canopen_link.commission: NMT, SDO configuration,
+PDO mapping, NMT START); the per-tick path is rtctl's own codec (hal.protocols.cia402,
+byte-identical to canopen's, a few µs per frame). Any CiA 402 drive with cyclic synchronous
+torque (0x6060 = 10) works; firmware_sim emulates one (``firmware-sim --protocol cia402``).
+
+Per tick (the host owns the clock: ``paces_loop`` is False under every clock)::
+
+    read()    [host heartbeat when due] SYNC; wait (read_timeout_s) for TPDO1 (statusword,
+              position actual) and TPDO2 (velocity actual, torque actual) -> the sample
+    write()   RPDO1: controlword 0x000F (enable operation) + target torque (‰ of 0x6076)
+
+The drive applies the RPDO at the next SYNC (synchronous RPDO), so a command acts one period
+after the sample it was computed from, as on the rtctl drive. Sample kind ENCODER: w0 position
+(increments), w1 velocity (increments/s), w2 torque actual (‰); ``t_ns`` the time the SYNC
+went out; ``seq`` the SYNC count. Command kind PERMILLE, full scale ``rated_torque`` (N·m,
+checked against 0x6076 at open), limit ``max_torque`` (‰, written to 0x6072).
+
+Enable walks the power state machine (shutdown 0x06 -> switch on 0x07 -> enable operation
+0x0F), one SYNC per step, until the statusword says OPERATION ENABLED (``enable_timeout_s``);
+a drive in FAULT is refused (clearing it is explicit: :meth:`Cia402Hal.fault_reset`). Disable:
+zero torque, quick stop 0x02, disable voltage 0x00, the drive's heartbeat consumer off, NMT
+PRE-OPERATIONAL.
+
+Faults: an EMCY with an error code, or a statusword leaving OPERATION ENABLED, while enabled ->
+``fault_report`` = FaultReport(DRIVE_FAULT, EMCY error code (-1: none seen), θ of the last sample
+(rad), PROTOCOL_ID) and every later read/write returns FAULT: the loop stops with zero torque and
+says it in one sentence ("drive fault 0x8130 heartbeat lost at θ = 12.0°: ..."). No TPDO for
+``link_timeout_s`` -> LINK_LOST. Frames of other nodes are counted and ignored; frames of the
+wrong length are counted and never used. Every drive state change and EMCY goes to /events as
+Ev.DRIVE_STATE_402.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import numpy as np
+
+from hal.base import (
+    FRAME_RX,
+    FRAME_TX,
+    SMP_SEQ,
+    SMP_T_NS,
+    SMP_W0,
+    SMP_W1,
+    SMP_W2,
+    Actuator,
+    Clock,
+    CommandKind,
+    Hal,
+    SampleKind,
+    Sensor,
+    State,
+    Status,
+)
+from hal.bridge import _float_opt, _int_opt
+from hal.can_bridge import CanHal
+from hal.canopen_link import DriveSetup, commission
+from hal.codecs.encoder import encoder_sensor_scales
+from hal.errors import ConfigError, HalInitError, HalOperationError, HalTimeoutError
+from hal.events import Ev
+from hal.faults import FaultCode, FaultReport
+from hal.links import open_can
+from hal.protocols import cia402 as P
+from hal.protocols.cia402_od import DEFAULT_COUNTS_PER_REV
+from hal.protocols.rtctl_drive import Frame
+from hal.transport import Transport
+from hal.watchdog import DEFAULT_LINK_TIMEOUT_S, DEFAULT_WATCHDOG_S
+
+DEFAULTS: dict[str, Any] = {
+    "interface": "socketcan",  # python-can interface (see hal.can_bridge)
+    "channel": "can0",
+    "bitrate": None,
+    "udp_port": 43113,
+    "node": 1,  # the drive's CANopen node id, 1..127
+    "host": 127,  # this host's node id (its heartbeat COB-ID 0x700 + host), 1..127
+    "counts_per_rev": DEFAULT_COUNTS_PER_REV,  # encoder increments per rev (0x608F)
+    "rated_torque": 0.5,  # N·m, the motor rated torque 0x6076 (checked at open)
+    "max_torque": 1000,  # ‰ of rated, written to 0x6072 and the command limit
+    "velocity": "observer",  # observer | difference | device (0x606C)
+    "heartbeat_s": 0.02,  # s between the host's heartbeats
+    "heartbeat_timeout_s": DEFAULT_WATCHDOG_S,  # s: the drive's consumer time (0x1016)
+    "drive_heartbeat_s": 0.05,  # s: the drive's own heartbeat (0x1017)
+    "rpdo_timeout_s": DEFAULT_WATCHDOG_S,  # s without a set-point: EMCY 0x8250 (0x1400:5)
+    "abort_connection": int(P.AbortConnection.QUICK_STOP),  # 0x6007 on communication loss
+    "open_timeout_s": 1.0,  # s per SDO answer during open()
+    "enable_timeout_s": 0.5,  # s to reach OPERATION ENABLED
+    "read_timeout_s": 0.0,  # s a read waits for the TPDOs; 0: 0.6 period
+    "link_timeout_s": DEFAULT_LINK_TIMEOUT_S,  # s without a TPDO: link lost
+    "stats_interval_s": 1.0,
+}
+_MS = ("heartbeat_timeout_s", "drive_heartbeat_s", "rpdo_timeout_s")
+
+
+class Cia402Hal(Hal):
+    """A CiA 402 drive in cyclic synchronous torque over CANopen."""
+
+    name: ClassVar[str] = "cia402"
+    link: ClassVar[str] = "can"
+    paces_loop: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        options: dict[str, Any],
+        rig: Any,
+        period_s: float,
+        *,
+        transport_wrapper: Callable[[Transport], Transport] | None = None,
+    ) -> None:
+        super().__init__(options, rig, period_s)
+        o = self.options
+        self._wrap = transport_wrapper
+        self._node: int = o["node"]
+        n = self._node
+        self._id_tpdo1, self._id_tpdo2 = P.COB_TPDO1 + n, P.COB_TPDO2 + n
+        self._id_emcy, self._id_hb = P.COB_EMCY + n, P.COB_HEARTBEAT + n
+        self._id_rpdo = P.COB_RPDO1 + n
+        self._host_hb = P.make_heartbeat(o["host"], P.NmtState.OPERATIONAL)
+        self._hb_every = max(1, int(round(o["heartbeat_s"] / period_s)))
+        rt = o["read_timeout_s"] or 0.6 * period_s
+        self._read_timeout_ns = int(rt * 1e9)
+        self._link_timeout_ns = int(o["link_timeout_s"] * 1e9)
+        self._stats_every = max(1, int(round(o["stats_interval_s"] / period_s)))
+        self._tr: Transport | None = None
+        self._clock: Clock | None = None
+        self._reset()
+
+    # ------------------------------------------------------------------ options (no I/O)
+    @classmethod
+    def validate_options(cls, options: dict[str, Any]) -> dict[str, Any]:
+        for key in options:
+            if key not in DEFAULTS:
+                raise ConfigError(
+                    f"hal.{key}",
+                    options[key],
+                    "an option of the 'cia402' backend: " + ", ".join(sorted(DEFAULTS)),
+                )
+        out = {**DEFAULTS, **options}
+        CanHal._validate_link(out)
+        _int_opt(out, "node", P.NODE_MIN, P.NODE_MAX, "a CANopen node id 1..127")
+        _int_opt(out, "host", P.NODE_MIN, P.NODE_MAX, "a CANopen node id 1..127")
+        if out["host"] == out["node"]:
+            raise ConfigError("hal.host", out["host"], "a node id other than the drive's")
+        _int_opt(out, "counts_per_rev", 1, 1 << 24, "encoder increments per rev, 1..2**24")
+        _float_opt(out, "rated_torque", 1e-3, 1e4, "N·m")
+        _int_opt(out, "max_torque", 1, 32767, "an integer 1..32767 ‰ of the rated torque")
+        for key in ("heartbeat_s", *_MS):
+            _float_opt(out, key, 0.001, 65.0)
+        _int_opt(out, "abort_connection", 0, 3, "0x6007: 0 none, 1 fault, 2 disable, 3 quick stop")
+        for key in ("open_timeout_s", "enable_timeout_s", "link_timeout_s"):
+            _float_opt(out, key, 0.001, 600.0)
+        _float_opt(out, "read_timeout_s", 0.0, 600.0)
+        _float_opt(out, "stats_interval_s", 0.001, 3600.0)
+        if out["heartbeat_s"] >= out["heartbeat_timeout_s"]:
+            raise ConfigError(
+                "hal.heartbeat_s", out["heartbeat_s"], "less than hal.heartbeat_timeout_s"
+            )
+        return out
+
+    def make_sensor(self) -> Sensor:
+        o = self.options
+        ps, vs = encoder_sensor_scales(o["counts_per_rev"])
+        return Sensor(SampleKind.ENCODER, ps, vs, velocity=o["velocity"])
+
+    def make_actuator(self) -> Actuator:
+        o = self.options
+        return Actuator(CommandKind.PERMILLE, full_scale=o["rated_torque"], limit=o["max_torque"])
+
+    def describe_link(self) -> str:
+        o = self.options
+        return f"CAN {o['interface']} {o['channel']}"
+
+    # ------------------------------------------------------------------ state
+    def _reset(self) -> None:
+        self._tick = 0
+        self._syncs = 0
+        self._got1 = self._got2 = False
+        self._sw = self._pos = self._vel = self._tq = 0
+        self._t_sync = 0
+        self._last_heard = time.perf_counter_ns()
+        self._power: P.PowerState | None = None
+        self._nmt: int | None = None
+        self._emcy_code = -1
+        self._faulted = False
+        self.fault_report = None
+        self._theta = math.nan
+        self._last_stats_tick = 0
+        self._lsb = 2 * math.pi / self.options["counts_per_rev"]
+        self.link_counters: dict[str, int] = {
+            "rx_frames": 0,
+            "tx_frames": 0,
+            "send_errors": 0,
+            "syncs": 0,
+            "samples": 0,
+            "incomplete": 0,
+            "bad_length": 0,
+            "other_node": 0,
+            "emergencies": 0,
+            "drive_faults": 0,
+            "link_lost": 0,
+            "heartbeats_sent": 0,
+        }
+
+    @property
+    def power_state(self) -> P.PowerState | None:
+        """The drive's 402 state from its last statusword (None before one)."""
+        return self._power
+
+    # ------------------------------------------------------------------ lifecycle
+    def _open(self, clock: Clock) -> None:
+        self._reset()
+        self._clock = clock
+        o = self.options
+        tr = open_can(o["interface"], o["channel"], bitrate=o["bitrate"], port=o["udp_port"])
+        if self._wrap is not None:
+            tr = self._wrap(tr)
+        self._tr = tr
+        setup = DriveSetup(
+            node=self._node,
+            host=o["host"],
+            period_us=int(round(self.period_s * 1e6)),
+            counts_per_rev=o["counts_per_rev"],
+            rated_torque_mnm=int(round(o["rated_torque"] * 1000)),
+            max_torque_permille=o["max_torque"],
+            drive_heartbeat_ms=int(round(o["drive_heartbeat_s"] * 1000)),
+            consumer_ms=int(round(o["heartbeat_timeout_s"] * 1000)),
+            rpdo_timeout_ms=int(round(o["rpdo_timeout_s"] * 1000)),
+            abort_connection=o["abort_connection"],
+            sdo_timeout_s=o["open_timeout_s"],
+        )
+        try:
+            commission(tr, setup, self.describe_link())
+            if not self._cycle(None):
+                raise HalInitError(
+                    f"cia402: drive node {self._node} sent no TPDO after NMT START and SYNC "
+                    f"on {self.describe_link()}"
+                )
+        except BaseException:
+            self._tr = None
+            tr.close()
+            raise
+
+    def _cycle(self, cw: int | None, timeout_s: float | None = None) -> bool:
+        """Setup path: [RPDO with ``cw``], SYNC, wait for the TPDOs. True if they came."""
+        if cw is not None:
+            self._send(Frame(self._id_rpdo, P.pack_rpdo1(cw, 0)))
+        self._send_sync()
+        t = self.options["enable_timeout_s"] if timeout_s is None else timeout_s
+        return self._await_tpdos(int(t * 1e9))
+
+    def _enable(self) -> None:
+        if self._power is P.PowerState.FAULT:
+            raise HalOperationError(
+                f"drive node {self._node} is in FAULT (error code "
+                f"0x{max(self._emcy_code, 0):04X}); reset it explicitly (Cia402Hal.fault_reset) "
+                "after finding the cause"
+            )
+        self._send(self._host_hb)  # arms the drive's heartbeat consumer
+        end = time.perf_counter() + self.options["enable_timeout_s"]
+        for _ in range(16):
+            st = self._power
+            if st is P.PowerState.OPERATION_ENABLED:
+                break
+            cw = P.ENABLE_PATH.get(st) if st is not None else P.Controlword.SHUTDOWN
+            left = end - time.perf_counter()
+            if left <= 0 or st is P.PowerState.FAULT:
+                break
+            self._cycle(P.Controlword.SHUTDOWN if cw is None else cw, left)
+        if self._power is not P.PowerState.OPERATION_ENABLED:
+            raise HalTimeoutError(
+                f"drive node {self._node} did not reach OPERATION ENABLED within "
+                f"{self.options['enable_timeout_s']:g} s (state "
+                f"{getattr(self._power, 'name', None)}, statusword 0x{self._sw:04X})"
+            )
+        self._send(self._host_hb)
+        self._faulted = False
+        self.fault_report = None
+
+    def fault_reset(self) -> P.PowerState | None:
+        """Explicit fault reset (controlword bit 7 edge), then the state the drive reports."""
+        self._cycle(P.Controlword.DISABLE_VOLTAGE)
+        self._cycle(P.Controlword.FAULT_RESET)
+        self._cycle(P.Controlword.DISABLE_VOLTAGE)
+        return self._power
+
+    def _disable(self) -> None:
+        for cw in (P.Controlword.QUICK_STOP, P.Controlword.DISABLE_VOLTAGE):
+            self._cycle(cw, min(0.05, self.options["enable_timeout_s"]))
+        tr = self._tr
+        if tr is not None:
+            self._send(P.make_sdo_download(self._node, P.OD_CONSUMER_HEARTBEAT, 1, P.u32(0)))
+            tr.recv(0.02)  # its answer (not needed: the drive is disabled either way)
+            self._send(P.make_nmt(P.Nmt.PRE_OPERATIONAL, self._node))
+
+    def _close(self) -> None:
+        tr = self._tr
+        if tr is None:
+            return
+        try:
+            self._report_stats(self._tick)
+        finally:
+            self._tr = None
+            tr.close()
+
+    # ------------------------------------------------------------------ real-time path
+    def _read(self, sample: np.ndarray, tick: int) -> Status:
+        self._tick = tick
+        if tick - self._last_stats_tick >= self._stats_every:
+            self._report_stats(tick)
+        if self._faulted:
+            self._poll(0.0)
+            return Status.FAULT
+        if tick >= 0 and tick % self._hb_every == 0:
+            self._send(self._host_hb)
+            self.link_counters["heartbeats_sent"] += 1
+        self._send_sync()
+        ok = self._await_tpdos(self._read_timeout_ns)
+        if self._faulted:
+            return Status.FAULT
+        if not ok:
+            if time.perf_counter_ns() - self._last_heard > self._link_timeout_ns:
+                self._lost_link()
+                return Status.FAULT
+            self.link_counters["incomplete"] += 1
+            return Status.NO_DATA
+        self.link_counters["samples"] += 1
+        sample[SMP_SEQ] = self._syncs
+        sample[SMP_T_NS] = self._t_sync
+        sample[SMP_W0] = self._pos
+        sample[SMP_W1] = self._vel
+        sample[SMP_W2] = self._tq
+        return Status.OK
+
+    def _write(self, cmd: int | float, tick: int) -> Status:
+        if tick >= 0:
+            self._tick = tick
+        else:
+            cmd = 0
+        ok = self._send(Frame(self._id_rpdo, P.pack_rpdo1(P.Controlword.ENABLE_OPERATION, cmd)))
+        if self._faulted:
+            return Status.FAULT
+        if not ok:
+            self.counters["write_errors"] += 1
+            return Status.ERROR
+        return Status.OK
+
+    def _send_sync(self) -> None:
+        self._got1 = self._got2 = False
+        self._syncs += 1
+        self.link_counters["syncs"] += 1
+        self._t_sync = self._clock.now_ns() if self._clock is not None else 0
+        self._send(P.SYNC_FRAME)
+
+    def _await_tpdos(self, timeout_ns: int) -> bool:
+        end = time.perf_counter_ns() + timeout_ns
+        while True:
+            if self._got1 and self._got2:
+                return True
+            if self._faulted:
+                return False
+            left = end - time.perf_counter_ns()
+            if left <= 0:
+                return self._got1 and self._got2
+            self._poll(left * 1e-9)
+
+    # ------------------------------------------------------------------ frames
+    def _send(self, frame: Frame) -> bool:
+        tr = self._tr
+        if tr is None:
+            return False
+        if tr.send([frame]) != 1:
+            self.link_counters["send_errors"] += 1
+            return False
+        self.link_counters["tx_frames"] += 1
+        log = self.frame_log
+        if log is not None:
+            t = self._clock.now_ns() if self._clock is not None else 0
+            log(self._tick, t, FRAME_TX, frame.arbitration_id, frame.data)
+        return True
+
+    def _poll(self, timeout_s: float) -> None:
+        tr = self._tr
+        if tr is None:
+            return
+        frames = tr.recv(timeout_s)
+        if not frames:
+            return
+        self.link_counters["rx_frames"] += len(frames)
+        log = self.frame_log
+        t = 0
+        if log is not None and self._clock is not None:
+            t = self._clock.now_ns() - time.perf_counter_ns()
+        for f, rx in zip(frames, tr.rx_ns, strict=True):
+            if log is not None:
+                try:
+                    log(self._tick, t + rx, FRAME_RX, f.arbitration_id, f.data)
+                except Exception:  # noqa: BLE001 - a frame the log cannot hold is still handled
+                    pass
+            self._handle(f, rx)
+
+    def _handle(self, f: Frame, rx: int) -> None:
+        cid, data = f.arbitration_id, f.data
+        c = self.link_counters
+        if cid == self._id_tpdo1:
+            if len(data) != P.LEN_TPDO1:
+                c["bad_length"] += 1
+                return
+            self._sw, self._pos = P.unpack_tpdo1(data)
+            self._theta = self._pos * self._lsb
+            self._got1 = True
+            self._last_heard = rx
+            self._on_statusword(self._sw)
+        elif cid == self._id_tpdo2:
+            if len(data) != P.LEN_TPDO2:
+                c["bad_length"] += 1
+                return
+            self._vel, self._tq = P.unpack_tpdo2(data)
+            self._got2 = True
+            self._last_heard = rx
+        elif cid == self._id_emcy:
+            em = P.parse_emcy(data)
+            if em is None:
+                c["bad_length"] += 1
+                return
+            c["emergencies"] += 1
+            self._event(Ev.DRIVE_STATE_402, -1, -1, em.code, em.register)
+            if em.code != P.EC_NONE:
+                self._emcy_code = em.code
+                self._drive_faulted(em.code)
+        elif cid == self._id_hb:
+            if len(data) != 1:
+                c["bad_length"] += 1
+                return
+            self._nmt = data[0]
+            if self.state is State.ENABLED and data[0] != P.NmtState.OPERATIONAL:
+                self._drive_faulted(self._emcy_code)  # the drive left OPERATIONAL
+        elif P.COB_EMCY < cid <= P.COB_HEARTBEAT + P.NODE_MAX and (cid & 0x7F) != self._node:
+            c["other_node"] += 1
+
+    def _on_statusword(self, sw: int) -> None:
+        st = P.decode_statusword(sw)
+        old = self._power
+        if st is not old:
+            self._power = st
+            self._event(
+                Ev.DRIVE_STATE_402,
+                -1 if old is None else int(old),
+                -1 if st is None else int(st),
+                max(self._emcy_code, 0),
+                sw,
+            )
+        if self.state is State.ENABLED and st is not P.PowerState.OPERATION_ENABLED:
+            self._drive_faulted(self._emcy_code)
+
+    def _drive_faulted(self, code: int) -> None:
+        rep = self.fault_report
+        if rep is not None and rep.code is FaultCode.DRIVE_FAULT and rep.detail < 0 <= code:
+            self.fault_report = FaultReport(FaultCode.DRIVE_FAULT, code, rep.value, P.PROTOCOL_ID)
+            return  # the EMCY came after the statusword: name it
+        if self._faulted or self.state is not State.ENABLED:
+            return
+        self._faulted = True
+        self.link_counters["drive_faults"] += 1
+        self.fault_report = FaultReport(
+            FaultCode.DRIVE_FAULT, float(code), self._theta, P.PROTOCOL_ID
+        )
+
+    def _lost_link(self) -> None:
+        if self._faulted:
+            return
+        self._faulted = True
+        self.link_counters["link_lost"] += 1
+        silent = (time.perf_counter_ns() - self._last_heard) * 1e-9
+        self.fault_report = FaultReport(FaultCode.LINK_LOST, silent, silent, P.PROTOCOL_ID)
+
+    def _event(self, code: Ev, a0: float = 0, a1: float = 0, a2: float = 0, a3: float = 0) -> None:
+        log = self.event_log
+        if log is not None:
+            try:
+                log(self._tick, code, a0, a1, a2, a3)
+            except Exception:  # noqa: BLE001 - reporting must not break the tick
+                pass
+
+    def _report_stats(self, tick: int) -> None:
+        self._last_stats_tick = tick
+        c = self.link_counters
+        rx_err = self._tr.rx_errors if self._tr is not None else 0
+        self._event(Ev.LINK_STATS, c["incomplete"], 0, c["bad_length"], rx_err)
+
+    def stats(self) -> dict[str, int]:
+        out = super().stats()
+        out.update(self.link_counters)
+        if self._tr is not None:
+            out["rx_errors"] = self._tr.rx_errors
+        return out
