@@ -168,6 +168,7 @@ class Cia402Drive:
         #: lockstep harness: one tick per SYNC
         self.step_ids = frozenset((P.COB_SYNC,))
         self._reset_application()
+        self._load_config()
         self._nmt = P.NmtState.BOOTUP
 
     # ------------------------------------------------------------------ state
@@ -327,6 +328,8 @@ class Cia402Drive:
             else:
                 c.other_node += 1
         elif P.COB_HEARTBEAT < cid <= P.COB_HEARTBEAT + P.NODE_MAX:
+            if self._dirty:
+                self._load_config()
             if cid - P.COB_HEARTBEAT == self._consumer_node and len(data) == 1:
                 c.host_heartbeats += 1
                 self._host_hb_ns = now_ns

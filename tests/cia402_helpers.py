@@ -1,0 +1,119 @@
+"""Helpers of the CiA 402 tests: a drive stepped in virtual time, a lockstep link, a gate."""
+
+from __future__ import annotations
+
+import contextlib
+import uuid
+from collections.abc import Callable, Iterator
+from typing import Any
+
+from firmware_sim.drives.cia402 import Cia402Config, Cia402Drive
+from firmware_sim.drives.lockstep import LockstepDrive
+from hal.protocols import cia402 as P
+from hal.protocols.rtctl_drive import Frame
+from hal.transport import CanTransport, Transport
+
+NODE = 5
+HOST = 127
+#: generous timeouts: they only stop a broken test from hanging, the lockstep run never waits
+LOCKSTEP_OPTS = {"read_timeout_s": 10.0, "link_timeout_s": 20.0, "open_timeout_s": 5.0}
+
+
+class Stepper:
+    """A Cia402Drive in virtual time: ``cycle(cw, torque)`` is one host period (RPDO, SYNC,
+    tick) and returns the frames the drive sent."""
+
+    def __init__(self, **cfg: Any) -> None:
+        cfg.setdefault("node", NODE)
+        self.drive = Cia402Drive(Cia402Config(**cfg))
+        self.period = self.drive.config.period_ns
+        self.k = 0
+        self.out: list[Frame] = []
+        self.step()
+
+    @property
+    def now(self) -> int:
+        return self.k * self.period
+
+    def send(self, *frames: Frame) -> list[Frame]:
+        for f in frames:
+            self.drive.handle(f, self.now - 1)
+        got = self.drive.take_immediate()
+        self.out += got
+        return got
+
+    def step(self) -> list[Frame]:
+        got = self.drive.tick(self.now)
+        self.k += 1
+        self.out += got
+        return got
+
+    def sdo(self, index: int, sub: int, data: bytes) -> P.SdoReply | None:
+        got = self.send(P.make_sdo_download(NODE, index, sub, data))
+        return P.parse_sdo_reply(got[-1].data) if got else None
+
+    def heartbeat(self) -> None:
+        self.send(P.make_heartbeat(HOST, P.NmtState.OPERATIONAL))
+
+    def cycle(self, cw: int | None = None, torque: int = 0, sync: bool = True) -> list[Frame]:
+        if cw is not None:
+            self.send(Frame(P.COB_RPDO1 + NODE, P.pack_rpdo1(cw, torque)))
+        if sync:
+            self.send(P.SYNC_FRAME)
+        return self.step()
+
+    def configure(self, consumer_ms: int = 100, rpdo_ms: int = 100, abort: int = 3) -> None:
+        assert self.sdo(P.OD_MODES, 0, bytes((P.MODE_CST,))).ok
+        assert self.sdo(P.OD_CONSUMER_HEARTBEAT, 1, P.u32(HOST << 16 | consumer_ms)).ok
+        assert self.sdo(P.OD_RPDO1_COMM, 5, P.sized(rpdo_ms, 16)).ok
+        assert self.sdo(P.OD_ABORT_CONNECTION, 0, P.sized(abort, 16, True)).ok
+        self.send(P.make_nmt(P.Nmt.START, NODE))
+
+    def enable(self) -> None:
+        self.heartbeat()
+        for cw in (P.Controlword.SHUTDOWN, P.Controlword.SWITCH_ON, 0x0F):
+            self.cycle(cw)
+        assert self.drive.state is P.PowerState.OPERATION_ENABLED
+
+
+class Gate(Transport):
+    """Wraps a transport; frames for which ``drop_tx(frame)`` / ``drop_rx(frame)`` is true are
+    dropped (and counted). The predicates can be changed while the run goes on."""
+
+    def __init__(self, inner: Transport) -> None:
+        super().__init__()
+        self.inner = inner
+        self.drop_tx: Callable[[Frame], bool] = lambda f: False
+        self.drop_rx: Callable[[Frame], bool] = lambda f: False
+        self.dropped = 0
+        self._open = True
+
+    def _recv(self, timeout_s: float) -> list[Frame]:
+        frames = self.inner.recv(timeout_s)
+        keep = [f for f in frames if not self.drop_rx(f)]
+        self.dropped += len(frames) - len(keep)
+        return keep
+
+    def _send(self, frames: list[Frame]) -> int:
+        keep = [f for f in frames if not self.drop_tx(f)]
+        self.dropped += len(frames) - len(keep)
+        if keep:
+            self.inner.send(keep)
+        return len(frames)
+
+    def _close(self) -> None:
+        self.inner.close()
+
+
+@contextlib.contextmanager
+def lockstep_link(
+    cfg: Any, idle_tick_s: float | None = None, **drive_kw: Any
+) -> Iterator[tuple[dict[str, Any], LockstepDrive]]:
+    """(hal options of the cia402 backend, running LockstepDrive) over a virtual CAN channel."""
+    ch = f"cia402-{uuid.uuid4().hex}"
+    drive_kw.setdefault("node", NODE)
+    drive = Cia402Drive(Cia402Config(period_ns=cfg.period_ns, rig=cfg.rig, **drive_kw))
+    ld = LockstepDrive(drive, CanTransport("virtual", ch), idle_tick_s=idle_tick_s)
+    with ld:
+        yield {"interface": "virtual", "channel": ch, "node": NODE, **LOCKSTEP_OPTS}, ld
+    assert ld.error is None, ld.error
