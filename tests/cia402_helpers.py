@@ -112,7 +112,8 @@ def lockstep_link(
     """(hal options of the cia402 backend, running LockstepDrive) over a virtual CAN channel."""
     ch = f"cia402-{uuid.uuid4().hex}"
     drive_kw.setdefault("node", NODE)
-    drive = Cia402Drive(Cia402Config(period_ns=cfg.period_ns, rig=cfg.rig, **drive_kw))
+    drive_kw.setdefault("rig", cfg.rig)
+    drive = Cia402Drive(Cia402Config(period_ns=cfg.period_ns, **drive_kw))
     ld = LockstepDrive(drive, CanTransport("virtual", ch), idle_tick_s=idle_tick_s)
     with ld:
         yield {"interface": "virtual", "channel": ch, "node": NODE, **LOCKSTEP_OPTS}, ld

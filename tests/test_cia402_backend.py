@@ -1,0 +1,216 @@
+"""The cia402 backend against the emulated drive, lockstep over a python-can virtual bus:
+a whole move, determinism, replay --check, faults named in one sentence, the start rule."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from hal import get_backend
+from hal.cia402_bridge import Cia402Hal
+from hal.errors import HalInitError, StartPositionError
+from hal.faults import FaultCode
+from hal.protocols import cia402 as P
+from hal.sim.plant import PlantConfig
+from hal.sim.rig import RigConfig
+from rtctl.core.assembly import layout_for
+from rtctl.core.clock import LockstepClock
+from rtctl.core.config import make_config
+from rtctl.core.run import run
+from rtctl.core.sinks import MemorySink
+from rtctl.replay import load
+from rtctl.replay.check import check
+from tests.cia402_helpers import HOST, NODE, Gate, lockstep_link
+
+S = P.PowerState
+
+
+def _cfg(duration: float = 1.0, **extra):
+    d = {"controller": "pid", "period_s": 0.001, "duration_s": duration, "log": {"enabled": False}}
+    d.update(extra)
+    return make_config(d)
+
+
+def _run(opts, cfg, *, wrap=None, log_path=None):
+    hal = Cia402Hal(opts, cfg.rig, cfg.period, transport_wrapper=wrap)
+    sink = None if log_path else MemorySink(layout_for(cfg, hal).width, capacity=1 << 16)
+    res = run(cfg, hal=hal, clock=LockstepClock(), sink=sink, log_path=log_path)
+    return res, sink, hal
+
+
+def test_registered_backend():
+    assert get_backend("cia402") is Cia402Hal
+
+
+def test_lockstep_pid_move_completes_and_disables_the_drive():
+    cfg = _cfg(2.0)
+    with lockstep_link(cfg) as (opts, ld):
+        res, sink, hal = _run(opts, cfg)
+    s = res.summary
+    assert s["stop_reason"] == "completed", s
+    assert s["ticks"] == cfg.ticks_per_repetition
+    st = s["hal_stats"]
+    assert st["samples"] == s["ticks"] and st["no_data"] == 0 and st["bad_length"] == 0
+    assert s["max_abs_error_deg"] < 1.0
+    c = ld.drive.counters
+    assert c.bad_frames == 0 and c.faults == 0 and c.answered == c.cycles - 1  # last: disable
+    assert ld.drive.state is S.SWITCH_ON_DISABLED  # quick stop, disable voltage at close
+    assert ld.drive.nmt_state is P.NmtState.PRE_OPERATIONAL
+    assert ld.drive.local.sdo[P.OD_CONSUMER_HEARTBEAT][1].raw == 0  # consumer off
+    # what commissioning wrote
+    sdo = ld.drive.local.sdo
+    assert sdo[P.OD_MODES].raw == P.MODE_CST
+    assert sdo[P.OD_SYNC_PERIOD].raw == 1000
+    assert sdo[P.OD_ABORT_CONNECTION].raw == int(P.AbortConnection.QUICK_STOP)
+    assert sdo[P.OD_RPDO1_COMM][5].raw == 100
+    assert sdo[P.OD_TPDO2_MAP][1].raw == P.TPDO2[0].value
+    # the drive moved the load where the trajectory goes (2 s of the 0 -> 720° move)
+    th = res.layout.ctrl_offset + 2
+    assert math.isclose(sink.ticks()[-1, th], ld.drive.theta, abs_tol=0.05)
+    assert ld.drive.theta > 0.1
+
+
+def test_lockstep_run_is_deterministic():
+    cfg = _cfg(0.3)
+    out = []
+    for _ in range(2):
+        with lockstep_link(cfg) as (opts, _ld):
+            res, sink, _ = _run(opts, cfg)
+        out.append(sink.ticks())
+    timing = res.layout.topic("/loop/timing").offset
+    assert np.array_equal(out[0][:, :timing], out[1][:, :timing])
+
+
+def test_logged_run_replays_identically(tmp_path):
+    cfg = _cfg(0.3, log={"enabled": True})
+    path = tmp_path / "cia402.mcap"
+    with lockstep_link(cfg) as (opts, _ld):
+        res, _, _ = _run(opts, cfg, log_path=str(path))
+    assert res.summary["stop_reason"] == "completed"
+    log = load(path)
+    rc = check(log)
+    assert rc.ok, rc.first_divergence
+    assert rc.identical_ticks == rc.logged_ticks == res.summary["ticks"]
+    assert "/hal/command.torque_permille" in rc.compared_fields
+
+
+def _fault_run(cfg, drop_tx=None, drop_rx=None, after: int = 200, idle=0.005, **drive_kw):
+    """A run whose host link starts dropping frames after ``after`` ticks' worth of SYNCs. The
+    drive ticks on by itself once the host is silent (``idle`` s), as a real drive does, so
+    its fault reaction completes after the run."""
+    holder = {}
+
+    def wrap(tr):
+        g = Gate(tr)
+        holder["gate"] = g
+        return g
+
+    with lockstep_link(cfg, idle_tick_s=idle, **drive_kw) as (opts, ld):
+        hal = Cia402Hal(
+            {**opts, "read_timeout_s": 0.3}, cfg.rig, cfg.period, transport_wrapper=wrap
+        )
+        syncs = [0]
+
+        def count_tx(f):
+            if f.arbitration_id == P.COB_SYNC:
+                syncs[0] += 1
+            return syncs[0] > after and drop_tx is not None and drop_tx(f)
+
+        def on_open(clock):
+            g = holder["gate"]
+            g.drop_tx = count_tx
+            if drop_rx is not None:
+                g.drop_rx = lambda f: syncs[0] > after and drop_rx(f)
+
+        orig = hal._open
+
+        def _open(clock):
+            orig(clock)
+            on_open(clock)
+
+        hal._open = _open  # type: ignore[method-assign]
+        res = run(cfg, hal=hal, clock=LockstepClock(), sink=None)
+        _settle(ld)
+    return res.summary, ld, hal
+
+
+def _settle(ld, timeout_s: float = 10.0) -> None:
+    """Wait (wall time, test only) until the drive's fault reaction has run out."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and ld.drive.state is S.FAULT_REACTION_ACTIVE:
+        time.sleep(0.01)
+
+
+def test_lost_rpdos_fault_the_drive_and_the_host_names_it():
+    s, ld, hal = _fault_run(_cfg(2.0), drop_tx=lambda f: f.arbitration_id == P.COB_RPDO1 + NODE)
+    assert s["stop_reason"] == "fault"
+    assert s["fault"] == "drive_fault" or hal.fault_report.code is FaultCode.DRIVE_FAULT
+    assert hal.fault_report.detail == P.EC_RPDO_TIMEOUT
+    assert "0x8250 RPDO timeout at θ = " in s["fault_text"], s["fault_text"]
+    assert ld.drive.applied_torque == 0.0 and ld.drive.state is S.FAULT
+
+
+def test_lost_host_heartbeat_faults_with_0x8130():
+    s, ld, hal = _fault_run(_cfg(2.0), drop_tx=lambda f: f.arbitration_id == P.COB_HEARTBEAT + HOST)
+    assert hal.fault_report.detail == P.EC_HEARTBEAT
+    assert "heartbeat lost" in s["fault_text"], s
+    assert ld.drive.counters.comm_losses == 1
+
+
+def test_lost_tpdos_are_link_lost():
+    cfg = _cfg(2.0)
+    s, ld, hal = _fault_run(
+        cfg,
+        drop_rx=lambda f: f.arbitration_id in (P.COB_TPDO1 + NODE, P.COB_TPDO2 + NODE),
+    )
+    assert s["stop_reason"] == "fault"
+    assert hal.fault_report.code in (FaultCode.LINK_LOST, FaultCode.DRIVE_FAULT)
+    assert ld.drive.applied_torque == 0.0
+
+
+def test_drive_travel_limit_is_a_named_fault_with_the_angle():
+    cfg = _cfg(4.0)
+    s, ld, hal = _fault_run(cfg, travel_max=1.0)
+    assert s["stop_reason"] == "fault"
+    assert hal.fault_report.detail == P.EC_POSITION_LIMIT
+    assert "drive fault 0xFF01 position limit at θ = 5" in s["fault_text"], s["fault_text"]
+    assert ld.drive.applied_torque == 0.0
+
+
+def test_wrong_node_is_a_clear_open_error():
+    cfg = _cfg(0.1)
+    with lockstep_link(cfg) as (opts, ld):
+        hal = Cia402Hal({**opts, "node": NODE + 1, "open_timeout_s": 0.2}, cfg.rig, cfg.period)
+        with pytest.raises(HalInitError, match="no SDO answer from node 6.*--node"):
+            hal.open(LockstepClock())
+        hal.close()
+    assert ld.drive.counters.other_node > 0 and ld.drive.nmt_state is P.NmtState.PRE_OPERATIONAL
+
+
+def test_rated_torque_mismatch_is_refused_at_open():
+    cfg = _cfg(0.1)
+    with lockstep_link(cfg) as (opts, _ld):
+        hal = Cia402Hal({**opts, "rated_torque": 0.4}, cfg.rig, cfg.period)
+        with pytest.raises(HalInitError, match="0x6076 = 500 mN·m"):
+            hal.open(LockstepClock())
+        hal.close()
+
+
+def test_start_position_rule():
+    rig = RigConfig(plant=PlantConfig(theta0=0.3))
+    cfg = _cfg(0.2, trajectory={"start": 0.0})
+    with lockstep_link(cfg, rig=rig) as (opts, ld):
+        hal = Cia402Hal(opts, cfg.rig, cfg.period)
+        with pytest.raises(StartPositionError, match=r"θ = 17\.\d\d°.*refusing to enable"):
+            run(cfg, hal=hal, clock=LockstepClock(), sink=None)
+        assert ld.drive.state is not S.OPERATION_ENABLED
+        assert ld.drive.counters.applied == 0 or ld.drive.applied_torque == 0.0
+    # without a given start the move starts where the rig is
+    cfg2 = _cfg(0.2)
+    with lockstep_link(cfg2, rig=rig) as (opts, ld):
+        res, sink, _ = _run(opts, cfg2)
+    assert res.summary["stop_reason"] == "completed"
+    assert res.summary["max_abs_error_deg"] < 1.0
