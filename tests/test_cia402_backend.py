@@ -97,7 +97,9 @@ def test_logged_run_replays_identically(tmp_path):
     assert "/hal/command.torque_permille" in rc.compared_fields
 
 
-def _fault_run(cfg, drop_tx=None, drop_rx=None, after: int = 200, idle=0.005, **drive_kw):
+def _fault_run(
+    cfg, drop_tx=None, drop_rx=None, after: int = 200, idle=0.005, hal_kw=None, **drive_kw
+):
     """A run whose host link starts dropping frames after ``after`` ticks' worth of SYNCs. The
     drive ticks on by itself once the host is silent (``idle`` s), as a real drive does, so
     its fault reaction completes after the run."""
@@ -110,7 +112,10 @@ def _fault_run(cfg, drop_tx=None, drop_rx=None, after: int = 200, idle=0.005, **
 
     with lockstep_link(cfg, idle_tick_s=idle, **drive_kw) as (opts, ld):
         hal = Cia402Hal(
-            {**opts, "read_timeout_s": 0.3}, cfg.rig, cfg.period, transport_wrapper=wrap
+            {**opts, "read_timeout_s": 0.3, **(hal_kw or {})},
+            cfg.rig,
+            cfg.period,
+            transport_wrapper=wrap,
         )
         syncs = [0]
 
@@ -165,10 +170,12 @@ def test_lost_tpdos_are_link_lost():
     s, ld, hal = _fault_run(
         cfg,
         drop_rx=lambda f: f.arbitration_id in (P.COB_TPDO1 + NODE, P.COB_TPDO2 + NODE),
+        hal_kw={"read_timeout_s": 0.05, "link_timeout_s": 0.2},
     )
     assert s["stop_reason"] == "fault"
-    assert hal.fault_report.code in (FaultCode.LINK_LOST, FaultCode.DRIVE_FAULT)
-    assert ld.drive.applied_torque == 0.0
+    assert hal.fault_report.code is FaultCode.LINK_LOST
+    assert s["fault_text"].startswith("link lost: no frame from the drive for"), s
+    assert ld.drive.applied_torque == 0.0  # the host's disable reached the drive
 
 
 def test_drive_travel_limit_is_a_named_fault_with_the_angle():

@@ -27,6 +27,7 @@ import os
 import sys
 from typing import Any
 
+from firmware_sim.drives import cia402_cli
 from firmware_sim.drives.rtctl_drive import Drive, DriveConfig
 from firmware_sim.drives.runner import SPIN_NS, serve
 from firmware_sim.drives.slcan import SlcanTransport
@@ -49,6 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="serial-pty / slcan-pty: create a pty, print its path on stdout, serve on it",
     )
+    p.add_argument(
+        "--protocol",
+        choices=("rtctl", "cia402"),
+        default="rtctl",
+        help="the drive emulated: rtctl's own protocol, or a CiA 402 drive over CANopen",
+    )
     p.add_argument("--interface", default="udp_multicast", help="python-can interface (can)")
     p.add_argument(
         "--channel", help="python-can channel, required with can; udp_multicast: an ff11:… group"
@@ -58,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", help="serial device, pty path or pyserial URL, required with serial")
     p.add_argument("--baud", type=int, default=921_600, help="serial baud rate")
     d = DriveConfig()
-    p.add_argument("--node", type=int, default=d.node, help="drive node id 1..62")
+    p.add_argument("--node", type=int, default=d.node, help="drive node id 1..62 (cia402: 1..127)")
     p.add_argument("--host", type=int, default=d.host, help="accepted host node id 1..62")
     p.add_argument("--period-us", type=int, default=d.period_ns // 1000, help="tick period, µs")
     p.add_argument(
@@ -92,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=d.heartbeat_every,
         help="ticks between HEARTBEAT frames",
     )
+    p.add_argument("--counts-per-rev", type=int, default=16384, help="cia402: encoder 0x608F")
+    p.add_argument("--rated-torque-mnm", type=int, default=500, help="cia402: 0x6076, mN·m")
     p.add_argument("--duration", type=float, default=math.inf, help="s (inf: until SIGINT/SIGTERM)")
     p.add_argument(
         "--max-catch-up", type=int, default=20, help="periods run back to back before skipping"
@@ -137,6 +146,8 @@ def ready_line(args: argparse.Namespace, config: DriveConfig, pty: str) -> str:
         if args.interface == "udp_multicast":
             where += f" port {args.udp_port}"
             opts += f" --udp-port {args.udp_port}"
+    if getattr(args, "protocol", "rtctl") == "cia402":
+        return cia402_cli.ready_line(args, where, opts)
     return (
         f"firmware-sim: ready: drive node {config.node} on {where}, period "
         f"{config.period_ns / 1000:g} µs, watchdog {config.watchdog_ns / 1e6:g} ms; "
@@ -159,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
             travel_max=args.travel[1],
             heartbeat_every=args.heartbeat_every,
         )
-        drive = Drive(config)
+        drive: Any = Drive(config) if args.protocol == "rtctl" else cia402_cli.make_drive(args)
         pty_slave = -1
         if args.transport in ("serial-pty", "slcan-pty"):
             master, pty_slave, path = open_pty()
@@ -205,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
             restore_scheduling()
         if pty_slave >= 0:
             os.close(pty_slave)
-    rep = report(drive, transport, loop)
+    make_report = report if args.protocol == "rtctl" else cia402_cli.report
+    rep = make_report(drive, transport, loop)
     if sched is not None:
         rep["scheduling"] = dataclasses.asdict(sched)
     print(json.dumps(rep), file=sys.stderr)

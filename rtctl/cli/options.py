@@ -36,7 +36,7 @@ def add_config_options(p: argparse.ArgumentParser) -> None:
     """The options that shape a configuration (``rtctl run`` and ``rtctl config show``)."""
     p.add_argument("--controller", "-c", choices=LAW_NAMES, help="control law (default: pid)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration file")
-    p.add_argument("--hal", metavar="NAME", help="HAL backend: sim (default), can, serial")
+    p.add_argument("--hal", metavar="NAME", help="HAL backend: sim (default), can, serial, cia402")
     p.add_argument(
         "--clock",
         choices=CLOCKS,
@@ -146,8 +146,10 @@ def config_from_args(args: argparse.Namespace) -> Any:
     hal_name = (
         data.get("hal", {}).get("name", "sim") if isinstance(data.get("hal"), dict) else "sim"
     )
-    if hal_name in ("can", "serial") and "clock" not in data.get("loop", {}):
+    if hal_name in ("can", "serial", "cia402") and "clock" not in data.get("loop", {}):
         data.setdefault("loop", {})["clock"] = "realtime"
+    if hal_name == "cia402" and not data.get("period_s"):
+        data["period_s"] = 0.001  # 1 kHz: SYNC + RPDO + 2 TPDOs per period on 1 Mbit/s CAN
     apply_sets(data, args.set)
     cfg = make_config(data)
     check_sets_used(cfg, args.set)
