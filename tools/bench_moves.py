@@ -79,8 +79,21 @@ def _start_rtctl(link: str, seconds: float, extra: list[str]) -> tuple[subproces
     return proc, flags
 
 
+def _start_cia402(link: str, seconds: float, extra: list[str]) -> tuple[subprocess.Popen, list[str]]:
+    """The CiA 402 emulator (node 1) on udp_multicast; ``rtctl run --hal cia402`` (1 kHz)."""
+    if link != "udp":
+        raise ValueError(link)
+    group, port = random_group()
+    link_args = ["--interface", "udp_multicast", "--channel", group, "--udp-port", str(port)]
+    cmd = [sys.executable, "-m", "firmware_sim", "--protocol", "cia402", "--duration",
+           str(seconds), "--transport", "can", *link_args, *extra]  # fmt: skip
+    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return proc, ["--hal", "cia402", *link_args]
+
+
 PROTOCOLS: dict[str, Protocol] = {
     "rtctl": Protocol("rtctl", ("udp", "serial", "slcan"), _start_rtctl),
+    "cia402": Protocol("cia402", ("udp",), _start_cia402),
 }
 
 
