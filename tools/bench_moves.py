@@ -79,7 +79,9 @@ def _start_rtctl(link: str, seconds: float, extra: list[str]) -> tuple[subproces
     return proc, flags
 
 
-def _start_cia402(link: str, seconds: float, extra: list[str]) -> tuple[subprocess.Popen, list[str]]:
+def _start_cia402(
+    link: str, seconds: float, extra: list[str]
+) -> tuple[subprocess.Popen, list[str]]:
     """The CiA 402 emulator (node 1) on udp_multicast; ``rtctl run --hal cia402`` (1 kHz)."""
     if link != "udp":
         raise ValueError(link)
