@@ -178,6 +178,7 @@ class Cia402Hal(Hal):
     # ------------------------------------------------------------------ state
     def _reset(self) -> None:
         self._tick = 0
+        self._hb_tick = 0  # tick of the host's last heartbeat
         self._syncs = 0
         self._got1 = self._got2 = False
         self._sw = self._pos = self._vel = self._tq = 0
@@ -315,7 +316,8 @@ class Cia402Hal(Hal):
         if self._faulted:
             self._poll(0.0)
             return Status.FAULT
-        if tick >= 0 and tick % self._hb_every == 0:
+        if tick - self._hb_tick >= self._hb_every:  # by elapsed ticks: skipped ones count
+            self._hb_tick = tick
             self._send(self._host_hb)
             self.link_counters["heartbeats_sent"] += 1
         self._send_sync()

@@ -221,3 +221,22 @@ def test_start_position_rule():
         res, sink, _ = _run(opts, cfg2)
     assert res.summary["stop_reason"] == "completed"
     assert res.summary["max_abs_error_deg"] < 1.0
+
+
+def test_host_heartbeat_keeps_its_period_when_the_loop_skips_ticks():
+    """Found by bench_moves under load: a loop that skips every other period only calls odd
+    ticks; a heartbeat sent on ``tick % n == 0`` then never went out and the drive tripped
+    0x8130. It is due by elapsed ticks."""
+    from hal.base import N_SAMPLE, State
+    from tests.hal.bridge_helpers import MemTransport
+
+    cfg = _cfg(0.1)
+    hal = Cia402Hal({"interface": "virtual", "channel": "x", "read_timeout_s": 1e-4}, cfg.rig, 1e-3)
+    tr = MemTransport()
+    hal._tr = tr
+    hal.state = State.OPEN
+    sample = np.zeros(N_SAMPLE)
+    for k in range(1, 401, 2):
+        hal.read(sample, k)
+    hb = [f for f in tr.outbox if f.arbitration_id == P.COB_HEARTBEAT + HOST]
+    assert len(hb) >= 19  # 400 ms of ticks, one heartbeat per 20 ms
