@@ -199,6 +199,7 @@ class Cia402Hal(Hal):
             "syncs": 0,
             "samples": 0,
             "incomplete": 0,
+            "late": 0,
             "bad_length": 0,
             "other_node": 0,
             "emergencies": 0,
@@ -320,6 +321,10 @@ class Cia402Hal(Hal):
             self._hb_tick = tick
             self._send(self._host_hb)
             self.link_counters["heartbeats_sent"] += 1
+        self._got1 = self._got2 = False
+        self._poll(0.0)  # answers to an earlier SYNC that came after its tick gave up
+        if self._got1 or self._got2:
+            self.link_counters["late"] += 1
         self._send_sync()
         ok = self._await_tpdos(self._read_timeout_ns)
         if self._faulted:
