@@ -240,3 +240,52 @@ def test_host_heartbeat_keeps_its_period_when_the_loop_skips_ticks():
         hal.read(sample, k)
     hb = [f for f in tr.outbox if f.arbitration_id == P.COB_HEARTBEAT + HOST]
     assert len(hb) >= 19  # 400 ms of ticks, one heartbeat per 20 ms
+
+
+def _bare_hal():
+    from hal.base import State
+    from tests.hal.bridge_helpers import MemTransport
+
+    cfg = _cfg(0.1)
+    hal = Cia402Hal({"interface": "virtual", "channel": "x", "node": NODE}, cfg.rig, 1e-3)
+    hal._tr = MemTransport()
+    hal.state = State.ENABLED
+    return hal
+
+
+def test_host_ignores_other_nodes_and_never_uses_malformed_frames():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from hal.protocols.rtctl_drive import Frame
+
+    ours = {P.COB_TPDO1 + NODE: 6, P.COB_TPDO2 + NODE: 6, P.COB_EMCY + NODE: 8}
+    ours[P.COB_HEARTBEAT + NODE] = 1
+
+    @st.composite
+    def frames(draw):
+        cid = draw(st.integers(0, 0x7FF))
+        n = draw(st.integers(0, 8))
+        if ours.get(cid) == n or (cid == P.COB_HEARTBEAT + NODE and n == 1):
+            n = (n + 1) % 9
+        return Frame(cid, draw(st.binary(min_size=n, max_size=n)))
+
+    @settings(max_examples=200, deadline=None)
+    @given(fs=st.lists(frames(), min_size=1, max_size=20))
+    def check(fs):
+        hal = _bare_hal()
+        for f in fs:
+            hal._handle(f, 0)
+        assert not hal._got1 and not hal._got2
+        assert hal.fault_report is None and not hal._faulted
+        c = hal.link_counters
+        assert c["bad_length"] == sum(1 for f in fs if f.arbitration_id in ours)
+
+    check()
+    hal = _bare_hal()
+    hal._handle(Frame(P.COB_TPDO1 + NODE + 1, P.pack_tpdo1(0x27, 12345)), 0)
+    hal._handle(Frame(P.COB_EMCY + NODE + 1, P.make_emcy(NODE + 1, 0x8130, 0x11).data), 0)
+    assert hal.link_counters["other_node"] == 2 and hal.fault_report is None
+    hal._handle(P.make_emcy(NODE, P.EC_OVERCURRENT, 0x03), 0)
+    assert hal.fault_report.detail == P.EC_OVERCURRENT
+    assert "0x2310 overcurrent" in hal.fault_report.text

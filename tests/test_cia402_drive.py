@@ -182,3 +182,15 @@ def test_fuzzed_frames_are_never_applied(frames):
         assert d.drive.nmt_state is P.NmtState.OPERATIONAL
     c = d.drive.counters
     assert c.bad_frames + c.other_node == bad0 + len(frames)  # each one counted
+
+
+def test_nmt_start_refused_on_a_pdo_mapping_the_emulator_does_not_encode():
+    d = Stepper()
+    assert d.sdo(P.OD_RPDO1_MAP, 2, P.u32(0x60710008)).ok  # target torque as 8 bits
+    d.send(P.make_nmt(P.Nmt.START, NODE))
+    d.step()
+    assert d.drive.nmt_state is P.NmtState.PRE_OPERATIONAL
+    assert P.EC_PDO_LENGTH in _emcys(d.out)
+    assert d.sdo(P.OD_RPDO1_MAP, 2, P.u32(P.RPDO1[1].value)).ok
+    d.send(P.make_nmt(P.Nmt.START, NODE))
+    assert d.drive.nmt_state is P.NmtState.OPERATIONAL

@@ -351,6 +351,11 @@ class Cia402Drive:
                 self._init_defaults()
             self._reset_application()
             self._immediate.append(P.make_heartbeat(self._node_id, P.NmtState.BOOTUP))
+        if nxt is P.NmtState.OPERATIONAL and not self._pdos_supported():
+            # this emulator's PDO codec is fixed: refuse to start on another mapping (a real
+            # drive would map it; decoding it as ours would apply garbage torque)
+            self._emcy(P.EC_PDO_LENGTH, P.ERR_COMMUNICATION)
+            return
         if nxt is not self._nmt:
             self._nmt = nxt
             self._nmt_changed = True
@@ -358,6 +363,23 @@ class Cia402Drive:
             self._sync_pending = False
             if self._state in _POWERED and self._state is not S.FAULT_REACTION_ACTIVE:
                 self._fault(P.EC_COMMUNICATION, P.ERR_COMMUNICATION)  # left OPERATIONAL
+
+    def _pdos_supported(self) -> bool:
+        """The PDO configuration is the one this emulator encodes (EDS defaults): the COB-IDs
+        valid, synchronous, with the mapping of hal.protocols.cia402 RPDO1 / TPDO1 / TPDO2."""
+        L, n = self.local, self._node_id
+        for comm, mapping, entries, cob in (
+            (P.OD_RPDO1_COMM, P.OD_RPDO1_MAP, P.RPDO1, P.COB_RPDO1 + n),
+            (P.OD_TPDO1_COMM, P.OD_TPDO1_MAP, P.TPDO1, P.COB_TPDO1 + n),
+            (P.OD_TPDO2_COMM, P.OD_TPDO2_MAP, P.TPDO2, P.COB_TPDO2 + n),
+        ):
+            if _value(L, comm, 1) & 0x7FF | (_value(L, comm, 1) & P.PDO_INVALID) != cob:
+                return False
+            if _value(L, comm, 2) != P.PDO_SYNC or _value(L, mapping, 0) != len(entries):
+                return False
+            if any(_value(L, mapping, i + 1) != m.value for i, m in enumerate(entries)):
+                return False
+        return True
 
     def _init_defaults(self) -> None:
         cfg = self.config
