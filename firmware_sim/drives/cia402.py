@@ -167,6 +167,7 @@ class Cia402Drive:
         }
         #: lockstep harness: one tick per SYNC
         self.step_ids = frozenset((P.COB_SYNC,))
+        self._now = 0  # drive time of the current tick, ns
         self._reset_application()
         self._load_config()
         self._nmt = P.NmtState.BOOTUP
@@ -435,8 +436,6 @@ class Cia402Drive:
         self._fault(code, P.ERR_COMMUNICATION, ramp=opt == P.AbortConnection.QUICK_STOP)
 
     # ------------------------------------------------------------------ one period
-    _now = 0
-
     def tick(self, now_ns: int) -> list[Frame]:
         """Advance one period; return the frames to send now (EMCY, TPDOs, heartbeat)."""
         self._now = now_ns
