@@ -289,3 +289,24 @@ def test_host_ignores_other_nodes_and_never_uses_malformed_frames():
     hal._handle(P.make_emcy(NODE, P.EC_OVERCURRENT, 0x03), 0)
     assert hal.fault_report.detail == P.EC_OVERCURRENT
     assert "0x2310 overcurrent" in hal.fault_report.text
+
+
+def test_enable_refused_in_fault_until_an_explicit_fault_reset():
+    from hal.errors import HalOperationError
+
+    cfg = _cfg(4.0)
+    with lockstep_link(cfg, idle_tick_s=0.005, travel_max=0.5) as (opts, ld):
+        res, _, _ = _run(opts, cfg)
+        assert res.summary["stop_reason"] == "fault"
+        _settle(ld)
+        assert ld.drive.state is S.FAULT
+        hal = Cia402Hal(opts, cfg.rig, cfg.period)
+        hal.open(LockstepClock())
+        try:
+            assert hal.power_state is S.FAULT
+            with pytest.raises(HalOperationError, match="FAULT.*fault_reset"):
+                hal.enable()
+            assert hal.fault_reset() is S.SWITCH_ON_DISABLED
+            assert ld.drive.error_code == 0
+        finally:
+            hal.close()
