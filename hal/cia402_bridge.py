@@ -280,6 +280,7 @@ class Cia402Hal(Hal):
                 f"{getattr(self._power, 'name', None)}, statusword 0x{self._sw:04X})"
             )
         self._send(self._host_hb)
+        self._hb_tick = -self._hb_every  # the loop's first tick sends the next one
         self._faulted = False
         self.fault_report = None
 
