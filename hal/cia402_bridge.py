@@ -7,15 +7,19 @@ torque (0x6060 = 10) works; firmware_sim emulates one (``firmware-sim --protocol
 
 Per tick (the host owns the clock: ``paces_loop`` is False under every clock)::
 
-    read()    [host heartbeat when due] SYNC; wait (read_timeout_s) for TPDO1 (statusword,
-              position actual) and TPDO2 (velocity actual, torque actual) -> the sample
-    write()   RPDO1: controlword 0x000F (enable operation) + target torque (‰ of 0x6076)
+    read()    [host heartbeat when due]; take TPDO1 (statusword, position actual) and TPDO2
+              (velocity actual, torque actual) answering the last SYNC -> the sample (waits
+              up to read_timeout_s; with no SYNC outstanding it sends one first)
+    write()   RPDO1: controlword 0x000F (enable operation) + target torque (‰ of 0x6076),
+              then SYNC
 
-The drive applies the RPDO at the next SYNC (synchronous RPDO), so a command acts one period
-after the sample it was computed from, as on the rtctl drive. Sample kind ENCODER: w0 position
-(increments), w1 velocity (increments/s), w2 torque actual (‰); ``t_ns`` the time the SYNC
-went out; ``seq`` the SYNC count. Command kind PERMILLE, full scale ``rated_torque`` (N·m,
-checked against 0x6076 at open), limit ``max_torque`` (‰, written to 0x6072).
+The classic master cycle: the drive applies the RPDO at the SYNC that follows it (synchronous
+RPDO), samples, and answers during the rest of the period, so the next read() rarely waits.
+A command acts from the sample after the one it was computed from, as on the rtctl drive.
+Sample kind ENCODER: w0 position (increments), w1 velocity (increments/s), w2 torque actual
+(‰); ``t_ns`` the time the SYNC went out; ``seq`` the SYNC count. Command kind PERMILLE, full
+scale ``rated_torque`` (N·m, checked against 0x6076 at open), limit ``max_torque`` (‰,
+written to 0x6072).
 
 Enable walks the power state machine (shutdown 0x06 -> switch on 0x07 -> enable operation
 0x0F), one SYNC per step, until the statusword says OPERATION ENABLED (``enable_timeout_s``);
@@ -179,6 +183,7 @@ class Cia402Hal(Hal):
     def _reset(self) -> None:
         self._tick = 0
         self._hb_tick = 0  # tick of the host's last heartbeat
+        self._sync_out = False  # a write ended with a SYNC whose TPDOs the next read takes
         self._syncs = 0
         self._got1 = self._got2 = False
         self._sw = self._pos = self._vel = self._tq = 0
@@ -322,11 +327,14 @@ class Cia402Hal(Hal):
             self._hb_tick = tick
             self._send(self._host_hb)
             self.link_counters["heartbeats_sent"] += 1
-        self._got1 = self._got2 = False
-        self._poll(0.0)  # answers to an earlier SYNC that came after its tick gave up
-        if self._got1 or self._got2:
-            self.link_counters["late"] += 1
-        self._send_sync()
+        if self._sync_out:  # the last write ended with a SYNC: its TPDOs are (nearly) here
+            self._sync_out = False
+        else:  # first tick, or the last tick had no sample: a SYNC of its own
+            self._got1 = self._got2 = False
+            self._poll(0.0)  # answers to an earlier SYNC that came after its tick gave up
+            if self._got1 or self._got2:
+                self.link_counters["late"] += 1
+            self._send_sync()
         ok = self._await_tpdos(self._read_timeout_ns)
         if self._faulted:
             return Status.FAULT
@@ -352,6 +360,9 @@ class Cia402Hal(Hal):
         ok = self._send(Frame(self._id_rpdo, P.pack_rpdo1(P.Controlword.ENABLE_OPERATION, cmd)))
         if self._faulted:
             return Status.FAULT
+        if tick >= 0:  # RPDO, then SYNC: the drive applies it and answers during the period
+            self._send_sync()
+            self._sync_out = True
         if not ok:
             self.counters["write_errors"] += 1
             return Status.ERROR
