@@ -19,6 +19,7 @@ _BUILTIN = {
     "can": "hal.can_bridge:CanHal",
     "serial": "hal.serial_bridge:SerialHal",
     "odrive": "hal.odrive_bridge:ODriveHal",
+    "cia402": "hal.cia402_bridge:Cia402Hal",
 }
 
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from hal.faults import FaultCode, fault_sentence
+from hal.protocols.cia402 import PowerState
 from hal.protocols.odrive import AxisState
 from hal.protocols.rtctl_drive import DriveFault, DriveState
 
@@ -30,7 +31,9 @@ class Ev(IntEnum):
     LINK_STATS = 12  # a0 lost, a1 duplicated, a2 late, a3 crc errors (totals)
     SCHEDULING = 13  # a0 1 if SCHED_FIFO active, a1 priority, a2 pinned CPU (-1 none)
     WRITER_NOTE = 14  # a0 WriterNote
-    # 15 left to CiA 402
+    # CiA 402: a0 old, a1 new hal.protocols.cia402.PowerState (-1: unknown/unchanged), a2 EMCY
+    # error code, a3 statusword (EMCY: error register)
+    DRIVE_STATE_402 = 15
     AXIS_STATE = 16  # ODrive: a0 old AxisState (-1 none), a1 new, a2 axis_error bits, a3 result
 
 
@@ -66,6 +69,7 @@ SEVERITY = {
     Ev.SCHEDULING: "info",
     Ev.WRITER_NOTE: "error",
     Ev.AXIS_STATE: "info",
+    Ev.DRIVE_STATE_402: "info",
 }
 
 ARG_NAMES: dict[Ev, tuple[str, ...]] = {
@@ -84,6 +88,7 @@ ARG_NAMES: dict[Ev, tuple[str, ...]] = {
     Ev.SCHEDULING: ("fifo", "priority", "cpu"),
     Ev.WRITER_NOTE: ("note",),
     Ev.AXIS_STATE: ("old_axis_state", "axis_state", "axis_error", "procedure_result"),
+    Ev.DRIVE_STATE_402: ("old_402", "new_402", "error_code", "statusword"),
 }
 
 ENUM_ARGS: dict[str, type[IntEnum]] = {
@@ -96,6 +101,8 @@ ENUM_ARGS: dict[str, type[IntEnum]] = {
     "note": WriterNote,
     "old_axis_state": AxisState,
     "axis_state": AxisState,
+    "old_402": PowerState,
+    "new_402": PowerState,
 }
 
 

@@ -28,7 +28,7 @@ import os
 import sys
 from typing import Any
 
-from firmware_sim.drives import odrive_cli
+from firmware_sim.drives import cia402_cli, odrive_cli
 from firmware_sim.drives.rtctl_drive import Drive, DriveConfig
 from firmware_sim.drives.runner import SPIN_NS, serve
 from firmware_sim.drives.slcan import SlcanTransport
@@ -47,9 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--protocol",
-        choices=("rtctl", "odrive"),
+        choices=("rtctl", "cia402", "odrive"),
         default="rtctl",
-        help="the drive emulated: rtctl's own protocol, or an ODrive axis on CAN Simple",
+        help="the drive emulated: rtctl's own protocol, a CiA 402 drive over CANopen, or an "
+        "ODrive axis on CAN Simple",
     )
     p.add_argument(
         "--transport",
@@ -67,7 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baud", type=int, default=921_600, help="serial baud rate")
     d = DriveConfig()
     p.add_argument(
-        "--node", type=int, help=f"drive node id: rtctl 1..62 (default {d.node}), odrive 0..63 (0)"
+        "--node",
+        type=int,
+        help=f"drive node id: rtctl 1..62 (default {d.node}), cia402 1..127 (1), odrive 0..63 (0)",
     )
     p.add_argument("--host", type=int, default=d.host, help="accepted host node id 1..62")
     p.add_argument("--period-us", type=int, default=d.period_ns // 1000, help="tick period, µs")
@@ -102,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=d.heartbeat_every,
         help="ticks between HEARTBEAT frames",
     )
+    p.add_argument("--counts-per-rev", type=int, default=16384, help="cia402: encoder 0x608F")
+    p.add_argument("--rated-torque-mnm", type=int, default=500, help="cia402: 0x6076, mN·m")
     p.add_argument("--duration", type=float, default=math.inf, help="s (inf: until SIGINT/SIGTERM)")
     p.add_argument(
         "--max-catch-up", type=int, default=20, help="periods run back to back before skipping"
@@ -148,6 +153,8 @@ def ready_line(args: argparse.Namespace, config: Any, pty: str) -> str:
         if args.interface == "udp_multicast":
             where += f" port {args.udp_port}"
             opts += f" --udp-port {args.udp_port}"
+    if args.protocol == "cia402":
+        return cia402_cli.ready_line(args, where, opts)
     what, tail = "drive", f"--node {config.node}"
     if args.protocol == "odrive":
         opts = opts.replace("--hal can", "--hal odrive")
@@ -182,6 +189,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.protocol == "odrive":
             drive: Any = odrive_cli.make_drive(args)
             config: Any = drive.config
+        elif args.protocol == "cia402":
+            drive = cia402_cli.make_drive(args)
+            config = drive.config
         else:
             config, drive = _rtctl_drive(args)
         pty_slave = -1
@@ -229,7 +239,8 @@ def main(argv: list[str] | None = None) -> int:
             restore_scheduling()
         if pty_slave >= 0:
             os.close(pty_slave)
-    rep = report(drive, transport, loop)
+    make_report = cia402_cli.report if args.protocol == "cia402" else report
+    rep = make_report(drive, transport, loop)
     if sched is not None:
         rep["scheduling"] = dataclasses.asdict(sched)
     print(json.dumps(rep), file=sys.stderr)
