@@ -88,10 +88,12 @@ def law_config(
     duration_s: float | None = None,
     overrides: dict[str, Any] | None = None,
     rig_overrides: dict[str, Any] | None = None,
+    period_s: float | None = None,
 ) -> RunConfig:
     """The thesis move for ``law`` on ``rig`` at the law's default step (one repetition);
     ``rig_overrides`` is merged into the ``[rig]`` table (it may name another preset). The thesis
-    move starts at 0° (the simulated rig starts there too)."""
+    move starts at 0° (the simulated rig starts there too). ``period_s`` (s) replaces the law's
+    default step."""
     d: dict[str, Any] = {
         "controller": law,
         "rig": {"preset": rig, **(rig_overrides or {})},
@@ -100,6 +102,8 @@ def law_config(
     }
     if duration_s:
         d["duration_s"] = float(duration_s)
+    if period_s:
+        d["period_s"] = float(period_s)
     if overrides:
         d["law"] = {law: dict(overrides)}
     return make_config(d)
@@ -114,10 +118,16 @@ def run_law(
     overrides: dict[str, Any] | None = None,
     rig_overrides: dict[str, Any] | None = None,
     note: Callable[[str], None] | None = None,
+    period_s: float | None = None,
 ) -> LawRun:
     """Run ``repetitions`` moves of ``law`` in the batch simulator, weights kept between them."""
     cfg = law_config(
-        law, rig, duration_s=duration_s, overrides=overrides, rig_overrides=rig_overrides
+        law,
+        rig,
+        duration_s=duration_s,
+        overrides=overrides,
+        rig_overrides=rig_overrides,
+        period_s=period_s,
     )
     inst = _RepLaw.build(cfg)
     results: list[BatchResult] = []

@@ -49,6 +49,12 @@ Interpretations of the thesis (options keep the alternatives):
   transient can never flip the sign of the control gain; the projection can only decrease V
   while the true b⁻¹ is above binv_min.
 - The estimates (b̂⁻¹, ĥ) are the persistent state: they carry across repetitions.
+- Parameter projection (Slotine & Li; not in the thesis): ``binv_max`` and ``h_min``/``h_max``
+  clip the updated estimates to a box. The defaults (1e30, -1e30, 1e30) are no bound (the
+  parameter array must stay finite), the thesis law
+  exactly. The improved design ``IMPROVED`` uses the physical range of I(θ) and G(θ)/sin θ
+  widened by ±30 % (the robustness study's parameter range); clipping to a convex set that
+  contains the true value never increases the parameter error, so V keeps decreasing.
 - A non-finite input (NaN or ±inf in θ, θ̇ or the target) gives a NaN torque (the controller
   sends zero torque and flags it) and no adaptation.
 """
@@ -69,6 +75,7 @@ from rtctl.laws.base import (
     IN_OMEGA_D,
     IN_THETA,
     IN_THETA_D,
+    Design,
     LawSpec,
     require,
 )
@@ -80,7 +87,8 @@ GRAVITY_FORMS = ("h", "scaled")
 # parameter layout
 (P_LAM, P_ETA, P_D, P_PHI, P_GB, P_GH, P_ADAPT_H, P_PRINTED, P_ULIM, P_BINV_MIN) = range(10)
 P_BINV0, P_H0, P_SCALED, P_FAMP = 10, 11, 12, 13
-N_PARAMS = 14
+P_BINV_MAX, P_H_MIN, P_H_MAX = 14, 15, 16
+N_PARAMS = 17
 # state layout
 S_BINV = 0  # b̂⁻¹, kg·m² (N·m·s²/rad)  -- persistent
 S_H = 1  # ĥ, N·m                      -- persistent
@@ -122,6 +130,9 @@ class AdaptiveSlidingParams:
     gravity: str = "h"  # "h": ĥ sin θ of (2.41) | "scaled": b̂⁻¹·f_amp sin θ (§3.2.3)
     f_amp: float = 72.0  # rad/s², f̂ = -f_amp sin θ of the sliding design (gravity="scaled")
     binv_min: float = 1e-4  # kg·m², projection floor of b̂⁻¹ (keeps the gain's sign)
+    binv_max: float = 1e30  # kg·m², projection ceiling of b̂⁻¹ (thesis: none, 1e30)
+    h_min: float = -1e30  # N·m, projection floor of ĥ (thesis: none, -1e30)
+    h_max: float = 1e30  # N·m, projection ceiling of ĥ (thesis: none, 1e30)
     u_limit: float = 1.0  # N·m, output saturation (match the DAC full scale)
 
     def validate(self) -> None:
@@ -147,8 +158,14 @@ class AdaptiveSlidingParams:
         require(
             "law.adaptive-sliding.b_hat0",
             self.b_hat0,
-            1.0 / self.b_hat0 >= self.binv_min,
-            f"1/b_hat0 >= binv_min = {self.binv_min}",
+            self.binv_min <= 1.0 / self.b_hat0 <= self.binv_max,
+            f"1/b_hat0 in [binv_min, binv_max] = [{self.binv_min}, {self.binv_max}]",
+        )
+        require(
+            "law.adaptive-sliding.h0",
+            self.h0,
+            self.h_min <= self.h0 <= self.h_max,
+            f"h0 in [h_min, h_max] = [{self.h_min}, {self.h_max}]",
         )
 
 
@@ -168,6 +185,9 @@ def pack(p: AdaptiveSlidingParams) -> np.ndarray:
     a[P_H0] = p.h0
     a[P_SCALED] = 1.0 if p.gravity == "scaled" else 0.0
     a[P_FAMP] = p.f_amp
+    a[P_BINV_MAX] = p.binv_max
+    a[P_H_MIN] = p.h_min
+    a[P_H_MAX] = p.h_max
     return a
 
 
@@ -238,9 +258,15 @@ def step(params: np.ndarray, state: np.ndarray, inp: np.ndarray, out: np.ndarray
         binv_next = binv + dt * params[P_GB] * grad * s_delta
         if binv_next < params[P_BINV_MIN]:
             binv_next = params[P_BINV_MIN]
+        elif binv_next > params[P_BINV_MAX]:
+            binv_next = params[P_BINV_MAX]
         h_next = h
         if params[P_ADAPT_H] == 1.0:
             h_next = h - dt * params[P_GH] * y * s_delta
+            if h_next < params[P_H_MIN]:
+                h_next = params[P_H_MIN]
+            elif h_next > params[P_H_MAX]:
+                h_next = params[P_H_MAX]
         if math.isfinite(binv_next) and math.isfinite(h_next):
             state[S_BINV] = binv_next
             state[S_H] = h_next
@@ -270,4 +296,24 @@ SPEC = LawSpec(
     signals=SIGNALS,
     default_step_s=0.001,
     persistent=persistent,
+)
+
+IMPROVED = Design(
+    "improved",
+    "adaptive-sliding",
+    overrides=(
+        ("phi", 0.05),
+        ("eta", 5.0),
+        ("adapt_h", True),
+        ("binv_rate", 1e-3),
+        ("h_rate", 20.0),
+        ("binv_min", 0.0014),
+        ("binv_max", 0.0040),
+        ("h_min", 0.12),
+        ("h_max", 0.40),
+    ),
+    reasoning="With the thesis's Φ = 0.98 rad/s and η = 50 the law never leaves its layer "
+    "and never adapts; a thin layer and a small robust gain (below the model mismatch) let "
+    "s_Δ carry the error into both estimates, ĥ as well as b̂⁻¹, and projection keeps them "
+    "in the physical range (±30 %) whatever the transient.",
 )

@@ -29,7 +29,7 @@ import numpy as np
 from hal.errors import ConfigError
 from rtctl.core.params import build_params, require
 
-__all__ = ["LawSpec", "get_law", "available_laws", "build_params", "require"]
+__all__ = ["Design", "LawSpec", "get_law", "available_laws", "build_params", "require"]
 
 # ---- input layout
 IN_T = 0  # s, time since the start of the move
@@ -42,6 +42,26 @@ IN_ALPHA_D = 6  # rad/s², desired acceleration
 IN_LEARN = 7  # 1.0 while learning/adaptation is enabled, 0.0 frozen
 N_INPUTS = 8
 INPUT_NAMES = ("t", "dt", "theta", "omega", "theta_d", "omega_d", "alpha_d", "learn")
+
+
+@dataclass(frozen=True)
+class Design:
+    """A named design of a law family: which law module runs it, its parameter overrides on
+    that law's thesis preset, its control step and its velocity estimate. The thesis design of
+    every family is ``Design("thesis", <family>)`` with nothing overridden; the others are
+    declared next to their law (``IMPROVED`` in each law module) and listed by
+    :func:`rtctl.analysis.designs.design`."""
+
+    name: str  # "thesis" | "improved"
+    controller: str  # the law registered in rtctl.laws.base that runs it
+    overrides: tuple[tuple[str, Any], ...] = ()  # law parameter overrides (field, value)
+    step_s: float = 0.0  # s, control step; 0 = the law's default_step_s
+    resolver: tuple[tuple[str, Any], ...] = ()  # rig.resolver fields the design needs
+    repetitions: int = 0  # repetitions of the move to score; 0 = the comparison's default
+    reasoning: str = ""  # one paragraph: why it should beat the thesis design
+
+    def override_dict(self) -> dict[str, Any]:
+        return dict(self.overrides)
 
 
 @dataclass(frozen=True)
@@ -83,14 +103,20 @@ _MODULES = {
     "gaussian": "rtctl.laws.gaussian",
 }
 LAW_NAMES = tuple(_MODULES)
+# laws that only run as a design of a family (``Design.controller``), not one of the five
+_DESIGN_MODULES = {
+    "fel-inverse": "rtctl.laws.fel_inverse",
+}
+DESIGN_LAWS = tuple(_DESIGN_MODULES)
 
 
 def get_law(name: str) -> LawSpec:
     """The LawSpec registered under ``name`` (imported lazily)."""
-    if name not in _MODULES:
+    modname = _MODULES.get(name) or _DESIGN_MODULES.get(name)
+    if modname is None:
         raise ConfigError("controller", name, f"one of {', '.join(LAW_NAMES)}")
     try:
-        module = importlib.import_module(_MODULES[name])
+        module = importlib.import_module(modname)
     except ModuleNotFoundError as err:
         raise ConfigError("controller", name, "a law that is implemented in this build") from err
     return module.SPEC

@@ -72,6 +72,13 @@ Interpretations (parameters keep the alternatives):
   leaves the layer.
 - Weights (ĉ, d̂) are the persistent state. Non-finite θ or θ̇ gives a NaN torque (the
   controller zeroes the DAC) and touches no weight.
+- Periodic lattice (not in the thesis; ``periodic = true``, the improved design
+  ``IMPROVED``): h and b⁻¹ are 2π-periodic in θ, so the θ axis covers one revolution,
+  ``n_theta`` nodes ``ξ_i = theta_min + i·2π/n_theta``, and θ is wrapped into
+  [theta_min, theta_min + 2π) before the patch is found; patch indices wrap modulo n_theta
+  (the Gaussian of a node is taken at its nearest periodic image, exact to ~1e-5 like the
+  patch). θ and θ + 2π then use the same weights: the second revolution of the move reuses
+  what the first learned. Needs ``evaluation = "local"`` and 2·patch + 1 ≤ n_theta.
 """
 
 from __future__ import annotations
@@ -91,6 +98,7 @@ from rtctl.laws.base import (
     IN_OMEGA_D,
     IN_THETA,
     IN_THETA_D,
+    Design,
     LawSpec,
     require,
 )
@@ -103,7 +111,8 @@ OBSERVER_BANDWIDTH = 2.0 * math.pi * 300.0
 # parameter layout
 (P_TMIN, P_WMIN, P_MESH, P_NT, P_NW, P_PIS2, P_LAM, P_KD, P_PHI, P_KA1, P_KA2) = range(11)
 (P_PSI, P_KSL0, P_KSL1, P_M2, P_TC, P_WC, P_TS, P_WS, P_PATCH, P_FULL, P_ULIM) = range(11, 22)
-N_PARAMS = 22
+P_PERIODIC, P_MESH_T = 22, 23  # periodic θ axis (1.0) and its mesh 2π/n_theta, rad
+N_PARAMS = 24
 
 SIGNALS = (
     "theta_err",  # θ̃ = θ - θ_d, rad
@@ -152,6 +161,7 @@ class GaussianParams:
     patch: int = 4  # mesh widths each side of the nearest node (local evaluation)
     d0: float = 0.0  # kg·m², initial d̂ weight of every node
     u_limit: float = 1.0  # N·m, output saturation (match the DAC full scale)
+    periodic: bool = False  # θ axis periodic over one revolution (mesh 2π/n_theta)
 
     def validate(self) -> None:
         w = "law.gaussian"
@@ -169,6 +179,10 @@ class GaussianParams:
             require(f"{w}.{name}", v, 1 <= v <= 100_000, "an integer 1..100000")
         require(f"{w}.patch", self.patch, 0 <= self.patch <= 50, "an integer 0..50")
         require(f"{w}.evaluation", self.evaluation, self.evaluation in EVALUATIONS, "local or full")
+        if self.periodic:
+            require(f"{w}.evaluation", self.evaluation, self.evaluation == "local", "local")
+            ok = self.n_theta >= 2 * self.patch + 1
+            require(f"{w}.n_theta", self.n_theta, ok, ">= 2 patch + 1")
 
     @property
     def n_nodes(self) -> int:
@@ -188,6 +202,8 @@ def pack(p: GaussianParams) -> np.ndarray:
     a[P_PATCH] = p.patch
     a[P_FULL] = 1.0 if p.evaluation == "full" else 0.0
     a[P_ULIM] = p.u_limit
+    a[P_PERIODIC] = 1.0 if p.periodic else 0.0
+    a[P_MESH_T] = 2.0 * math.pi / p.n_theta if p.periodic else p.mesh
     return a
 
 
@@ -256,6 +272,51 @@ def network(params: np.ndarray, state: np.ndarray, theta: float, omega: float):
 
 
 @njit(cache=True)
+def wrap_theta(params: np.ndarray, theta: float) -> float:
+    """θ wrapped into [theta_min, theta_min + 2π) (periodic lattice), rad."""
+    two_pi = 2.0 * math.pi
+    return theta - two_pi * math.floor((theta - params[P_TMIN]) / two_pi)
+
+
+@njit(cache=True)
+def network_periodic(params: np.ndarray, state: np.ndarray, theta: float, omega: float):
+    """:func:`network` on the periodic lattice: (ĥ_A, b̂⁻¹_A, i0, i1, j0, j1) with the θ patch
+    [i0, i1) in *unwrapped* indices (node i % n_theta)."""
+    nt = int(params[P_NT])
+    nw = int(params[P_NW])
+    n = nt * nw
+    mesh_t = params[P_MESH_T]
+    pis2 = params[P_PIS2]
+    patch = int(params[P_PATCH])
+    tw = wrap_theta(params, theta)
+    ic = int(math.floor((tw - params[P_TMIN]) / mesh_t + 0.5))
+    i0 = ic - patch
+    i1 = ic + patch + 1
+    j0, j1 = node_range(omega, params[P_WMIN], params[P_MESH], nw, patch, False)
+    gt = state[2 * n : 2 * n + nt]
+    gw = state[2 * n + nt : 2 * n + nt + nw]
+    for i in range(i0, i1):
+        d = tw - (params[P_TMIN] + i * mesh_t)
+        gt[i % nt] = math.exp(-pis2 * d * d)
+    for j in range(j0, j1):
+        d = omega - (params[P_WMIN] + j * params[P_MESH])
+        gw[j] = math.exp(-pis2 * d * d)
+    h = 0.0
+    binv = 0.0
+    for i in range(i0, i1):
+        ii = i % nt
+        row = ii * nw
+        hr = 0.0
+        br = 0.0
+        for j in range(j0, j1):
+            hr += state[row + j] * gw[j]
+            br += state[n + row + j] * gw[j]
+        h += hr * gt[ii]
+        binv += br * gt[ii]
+    return h, binv, i0, i1, j0, j1
+
+
+@njit(cache=True)
 def step(params: np.ndarray, state: np.ndarray, inp: np.ndarray, out: np.ndarray) -> None:
     """One Gaussian-network control step; out = [u, *SIGNALS]."""
     theta = inp[IN_THETA]
@@ -282,7 +343,11 @@ def step(params: np.ndarray, state: np.ndarray, inp: np.ndarray, out: np.ndarray
     m = sat((r - 1.0) / params[P_PSI])
     if m < 0.0:
         m = 0.0
-    h, binv, i0, i1, j0, j1 = network(params, state, theta, omega)
+    periodic = params[P_PERIODIC] == 1.0
+    if periodic:
+        h, binv, i0, i1, j0, j1 = network_periodic(params, state, theta, omega)
+    else:
+        h, binv, i0, i1, j0, j1 = network(params, state, theta, omega)
     u_pd = -params[P_KD] * s
     u_m2 = -0.5 * params[P_M2] * math.sqrt(theta * theta + omega * omega) * s_delta
     u_sl = -(params[P_KSL0] + params[P_KSL1] * abs(a_r)) * sv
@@ -297,9 +362,10 @@ def step(params: np.ndarray, state: np.ndarray, inp: np.ndarray, out: np.ndarray
         gt = state[2 * n : 2 * n + nt]
         gw = state[2 * n + nt : 2 * n + nt + nw]
         for i in range(i0, i1):
-            row = i * nw
-            ci = kc * gt[i]
-            di = kd * gt[i]
+            ii = i % nt if periodic else i
+            row = ii * nw
+            ci = kc * gt[ii]
+            di = kd * gt[ii]
             for j in range(j0, j1):
                 state[row + j] += ci * gw[j]
                 state[n + row + j] += di * gw[j]
@@ -332,4 +398,35 @@ SPEC = LawSpec(
     default_step_s=0.001,
     persistent=persistent,
     resolver_defaults=(("observer_bandwidth", OBSERVER_BANDWIDTH),),
+)
+
+IMPROVED = Design(
+    "improved",
+    "gaussian",
+    overrides=(
+        ("periodic", True),
+        ("theta_min", 0.0),
+        ("n_theta", 63),
+        ("scale_theta", 1e6),
+        ("center_omega", 0.9),
+        ("scale_omega", 1.3),
+        ("k_sl0", 0.5),
+        ("lam", 20.0),
+        ("phi", 0.04),
+        ("k_D", 0.5),
+        ("k_a1", 5.0),
+        ("k_a2", 0.0),
+        ("d0", 0.0005),
+    ),
+    step_s=0.0005,
+    resolver=(("observer_bandwidth", 2.0 * math.pi * 50.0),),
+    repetitions=5,
+    reasoning="h and b⁻¹ are periodic in θ, so a lattice over one revolution (63 nodes) lets "
+    "the second revolution reuse the first, and A_d no longer needs a θ bound (only the "
+    "lattice's θ̇ range, [-0.4, 2.2] rad/s); a 0.5 ms step the host holds; Φ = 0.04 rad/s "
+    "above the 12-bit velocity noise of the loop's 2π·50 observer, with λ = 20 so that "
+    "Φ/λ = 0.115° is a fifth of the thesis's 0.573° bound; k_D = 0.5 and k_a1 = 5 that "
+    "this observer supports (the thesis's k_a = 200 needs a 2π·300 one). b̂⁻¹ is held at "
+    "the nominal mean (d̂ = 0.0005 on every node, k_a2 = 0): adapting it on the 12-bit rig "
+    "drove b̂⁻¹_A through zero. Gains chosen by trial on the nominal rig (disclosed).",
 )

@@ -33,6 +33,16 @@ Interpretations of the thesis (each is a parameter where an alternative exists):
 - The sliding law has nothing to learn: the learn flag is ignored.
 - A non-finite input gives a non-finite torque (the controller sends zero torque and flags
   FLAG_NONFINITE) and leaves Φ unchanged, so a bad sample cannot poison the state.
+
+Model (not in the thesis; ``model = "plant"``, the improved design ``IMPROVED``): the
+estimates come from the plant equation (3.6) on a nominal model (``model_J, model_M, model_R,
+model_L``, default the thesis's 3.7 values) through :func:`hal.sim.plant.terms`:
+``b̂(θ) = 1/I(θ)`` and ``f̂(θ, θ̇) = -(G(θ) + c(θ) θ̇²)/I(θ)``, in û at the measured state and in
+k(X_d) at the desired one. The constant b̂ = 400 with f̂ = -72 sin θ leaves a model error
+``f - (b/b̂) f̂`` of up to ≈ 22 rad/s² (b/b̂ ∈ [0.81, 1.25] multiplies f̂); inside the layer the
+s-loop has bandwidth ≈ λ/β, so the tracking error scales with that residual. With the model
+form, ``β`` and ``F`` only need to cover what the model misses (parameter error, friction,
+quantisation), so both and the layer shrink. The default ``"thesis"`` is computed as before.
 """
 
 from __future__ import annotations
@@ -43,6 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from hal.sim.plant import N_PLANT_PARAMS, P_G, P_J, P_L, P_M, P_R, terms
 from rtctl.laws.base import (
     IN_ALPHA_D,
     IN_DT,
@@ -50,15 +61,19 @@ from rtctl.laws.base import (
     IN_OMEGA_D,
     IN_THETA,
     IN_THETA_D,
+    Design,
     LawSpec,
     require,
 )
 
 PHI_METHODS = ("exact", "euler")
+MODELS = ("thesis", "plant")
 
 # parameter layout
 P_BINV, P_BETA, P_F, P_ETA, P_LAM, P_FAMP, P_ULIM, P_EULER = range(8)
-N_PARAMS = 8
+P_MODEL = 8  # 1.0: b̂, f̂ from the plant model below
+P_PLANT = 9  # the model, hal.sim.plant layout (N_PLANT_PARAMS floats)
+N_PARAMS = P_PLANT + N_PLANT_PARAMS
 # state layout
 S_PHI = 0  # boundary-layer thickness Φ, rad/s
 S_INIT = 1  # 1.0 once Φ has been initialised from (2.34)
@@ -92,6 +107,11 @@ class SlidingParams:
     f_amp: float = 72.0  # rad/s², f̂ = -f_amp sin θ (3.19)
     u_limit: float = 1.0  # N·m, output saturation (match the DAC full scale)
     phi_method: str = "exact"  # "exact" (exponential) or "euler" integration of Φ
+    model: str = "thesis"  # "thesis": b̂, f̂ = -f_amp sin θ | "plant": 1/I(θ), -(G + cθ̇²)/I
+    model_J: float = 0.002  # kg·m², plant model: rotor + disk inertia (3.7)
+    model_M: float = 0.4749  # kg, plant model: hanging mass (3.7)
+    model_R: float = 0.0476  # m, plant model: cable attachment radius (3.7)
+    model_L: float = 0.177  # m, plant model: pulley distance (3.7)
 
     def validate(self) -> None:
         for name in ("b_hat", "F", "eta", "lam", "u_limit"):
@@ -105,6 +125,11 @@ class SlidingParams:
             self.phi_method in PHI_METHODS,
             f"one of {', '.join(PHI_METHODS)}",
         )
+        require("law.sliding.model", self.model, self.model in MODELS, "thesis or plant")
+        for name in ("model_J", "model_M", "model_R", "model_L"):
+            v = getattr(self, name)
+            require(f"law.sliding.{name}", v, math.isfinite(v) and v > 0, "a finite number > 0")
+        require("law.sliding.model_L", self.model_L, self.model_L > self.model_R, "> model_R")
 
 
 def pack(p: SlidingParams) -> np.ndarray:
@@ -117,7 +142,17 @@ def pack(p: SlidingParams) -> np.ndarray:
     a[P_FAMP] = p.f_amp
     a[P_ULIM] = p.u_limit
     a[P_EULER] = 1.0 if p.phi_method == "euler" else 0.0
+    a[P_MODEL] = 1.0 if p.model == "plant" else 0.0
+    m = a[P_PLANT:]
+    m[P_J], m[P_M], m[P_R], m[P_L], m[P_G] = p.model_J, p.model_M, p.model_R, p.model_L, 9.81
     return a
+
+
+@njit(cache=True)
+def plant_estimates(params: np.ndarray, theta: float, omega: float) -> tuple[float, float]:
+    """(b̂⁻¹ = I(θ) kg·m², f̂ = -(G(θ) + c(θ) θ̇²)/I(θ) rad/s²) of the plant model."""
+    inert, cor, grav = terms(params[P_PLANT:], theta)
+    return inert, -(grav + cor * omega * omega) / inert
 
 
 def init_state(p: SlidingParams) -> np.ndarray:
@@ -174,10 +209,15 @@ def step(params: np.ndarray, state: np.ndarray, inp: np.ndarray, out: np.ndarray
     de = inp[IN_OMEGA] - inp[IN_OMEGA_D]
     alpha_d = inp[IN_ALPHA_D]
     s = de + lam * e
-    f_hat = -famp * math.sin(theta)
+    if params[P_MODEL] == 1.0:
+        binv, f_hat = plant_estimates(params, theta, inp[IN_OMEGA])
+        f_hat_d = plant_estimates(params, inp[IN_THETA_D], inp[IN_OMEGA_D])[1]
+    else:
+        f_hat = -famp * math.sin(theta)
+        f_hat_d = -famp * math.sin(inp[IN_THETA_D])
     u_hat = -f_hat + alpha_d - lam * de
     k = k0 + (beta - 1.0) * abs(u_hat)
-    u_hat_d = famp * math.sin(inp[IN_THETA_D]) + alpha_d
+    u_hat_d = -f_hat_d + alpha_d
     k_d = k0 + (beta - 1.0) * abs(u_hat_d)
     if state[S_INIT] != 1.0 and math.isfinite(k_d):
         state[S_PHI] = beta * k_d / lam  # (2.34)
@@ -214,4 +254,15 @@ SPEC = LawSpec(
     init_state=init_state,
     signals=SIGNALS,
     default_step_s=0.001,
+)
+
+IMPROVED = Design(
+    "improved",
+    "sliding",
+    overrides=(("model", "plant"), ("beta", 1.1), ("F", 10.0), ("eta", 10.0)),
+    reasoning="The thesis's constant b̂ = 400 with f̂ = -72 sin θ leaves up to 22 rad/s² of "
+    "model error, and inside the layer the error is that residual over (λ/β)·λ; the plant "
+    "equation's own b̂ = 1/I(θ), f̂ = -(G + cθ̇²)/I leaves only parameter error, friction and "
+    "quantisation, so the bounds shrink to β = 1.1 (±10 % inertia), F = 10 rad/s² (friction, "
+    "10 % gravity error), η = 10 (bounds set from the model, not tuned on the runs).",
 )
