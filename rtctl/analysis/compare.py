@@ -118,11 +118,16 @@ def compare(
     laws: tuple[str, ...] = LAW_NAMES,
     progress: bool = True,
     stream: Any = None,
+    designs: tuple[str, ...] = ("thesis",),
+    target_seconds: float = 1.0,
 ) -> dict[str, Any]:
     """Run the comparison on ``rig`` and write report.md, results.json and figures to out_dir.
 
     With ``rig="experimental"`` the nominal rig is run as well and the report compares them.
     ``duration_s`` shortens every move (tests); the repetition counts apply to FEL/Gaussian.
+    ``designs`` containing "improved" also runs every law's improved design on the same rigs
+    (:func:`rtctl.analysis.designs.compare_designs`, T805 cost over ``target_seconds``) and adds
+    the "Thesis vs improved designs" section; the default ("thesis",) changes nothing.
     Returns the results dict that results.json holds.
     """
     if rig not in RIG_PRESETS:
@@ -136,6 +141,9 @@ def compare(
     sim_rig = rigs[0]
     n_var = len([v for v in VARIANTS if v.law in laws]) if variants else 0
     total = len(laws) * len(rigs) + n_var + len(laws) + (len(laws) if bandwidth else 0) + 2
+    with_improved = "improved" in designs
+    if with_improved:
+        total += len(laws) * (len(rigs) + 2)
     pg = Progress(total, stream, progress)
 
     runs: dict[str, dict[str, LawRun]] = {r: {} for r in rigs}
@@ -202,6 +210,19 @@ def compare(
     if rig == "experimental":
         data["nominal"] = results["nominal"]
         data["degradation"] = degradation(results["nominal"], results["experimental"])
+    if with_improved:
+        from rtctl.analysis.designs import compare_designs
+
+        data["designs"] = compare_designs(
+            rigs,
+            laws,
+            runs,
+            duration_s=duration_s,
+            target_seconds=target_seconds,
+            timing_repeats=timing_repeats,
+            stage=pg.stage,
+            note=pg.note,
+        )
     pg.stage("figures ...")
     figs: list[str] = []
     if figures:

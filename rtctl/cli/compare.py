@@ -24,6 +24,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         gaussian_repetitions=args.gaussian_repetitions,
         variants=not args.no_variants,
         progress=not args.quiet,
+        designs=args.designs,
     )
     if args.json:
         print(dumps(data))
@@ -45,7 +46,23 @@ def cmd_compare(args: argparse.Namespace) -> int:
         rig = c.get("rig", data["simulation_rig"])
         on = f" ({rig} rig)" if rig != data["simulation_rig"] else ""
         print(f"  [{c['verdict']}] {c['claim']}{on}")
+    for law, e in data.get("designs", {}).get("laws", {}).items():
+        for rig, v in e["verdict"].items():
+            print(f"  design {law} ({rig}): {v['text']}")
     return 0
+
+
+def design_list(text: str) -> tuple[str, ...]:
+    """``--designs`` value: a comma list of design names (rtctl.analysis.designs)."""
+    from rtctl.analysis.designs import DESIGN_NAMES
+
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    bad = [n for n in names if n not in DESIGN_NAMES]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: a comma list of {', '.join(DESIGN_NAMES)} (e.g. thesis,improved)"
+        )
+    return names
 
 
 def register(sub: Any) -> None:
@@ -80,4 +97,12 @@ def register(sub: Any) -> None:
     p.add_argument("--duration", type=float, default=None, metavar="S", help="shorten each move")
     p.add_argument("--no-variants", action="store_true", help="skip the interpretation variants")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument(
+        "--designs",
+        type=design_list,
+        default=("thesis",),
+        metavar="LIST",
+        help="comma list of thesis,improved (default thesis): with improved, every law's "
+        "improved design runs beside its thesis design and the report compares them",
+    )
     p.set_defaults(func=cmd_compare)
