@@ -71,7 +71,7 @@ def designs_section(dd: dict[str, Any]) -> list[str]:
                         _f(r["max_abs_torque_Nm"], ".3f"),
                         _f(r["chatter_Nm_s"], ".2f"),
                         str(r["repetitions_to_converge"]),
-                        _f(de["cost"]["host_us_per_step"], ".3f"),
+                        _f(de["cost"].get("host_us_per_step"), ".3f"),
                         _t805(de["cost"]),
                     ]
                 )

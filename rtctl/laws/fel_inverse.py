@@ -83,8 +83,8 @@ class FelInverseParams:
     J: float = 0.002  # kg·m², nominal inertia for the feedback gains
     tau_f: float = 0.1  # time-constant factor τ_f of the PID feedback
     i_limit: float = 0.5  # N·m, clamp on |K_i ∫e|
-    rate: float = 0.005  # learning rate ρ per control step
-    momentum: float = 0.5  # momentum μ
+    rate: float = 0.001  # learning rate ρ per control step
+    momentum: float = 0.0  # momentum μ
     u_scale: float = 0.25  # N·m, output scaling U_i = u_scale x^O
     omega_scale: float = 0.87  # rad/s, input scale of θ̇_d
     alpha_scale: float = 1.75  # rad/s², input scale of θ̈_d
@@ -235,7 +235,7 @@ SPEC = LawSpec(
 IMPROVED = Design(
     "improved",
     "fel-inverse",
-    repetitions=15,
+    repetitions=25,
     reasoning="The thesis network sees θ_d as a 0..12.6 rad ramp, so nothing learned on one "
     "revolution transfers, and its 6 ms step forces a slow feedback (λ = 2π·8): with "
     "sin/cos θ_d, θ̇_d and θ̈_d as inputs it can represent the inverse dynamics itself, and at "
