@@ -92,6 +92,18 @@ def test_adaptive_projection_and_convergence_on_a_mismatched_plant():
     assert lr.results[-1].column(TOPIC_CTRL, "adapting").mean() > 0.1  # it does adapt
 
 
+def test_adaptive_projection_holds_when_the_plant_is_outside_the_box():
+    """Plant inertia ×3 and mass ×2 (outside the ±30 % box): the estimates run into the box's
+    upper faces and stay on them, never beyond."""
+    ov = design("adaptive-sliding", "improved").override_dict()
+    rig = {"preset": "ideal", "plant": {"J": 0.006, "M": 0.4749 * 2}}
+    lr = run_law("adaptive-sliding", "ideal", 1, overrides=ov, rig_overrides=rig, duration_s=6.0)
+    binv = lr.results[0].column(TOPIC_CTRL, "b_inv_hat")
+    h = lr.results[0].column(TOPIC_CTRL, "h_hat")
+    assert binv.max() == ov["binv_max"] and binv.min() >= ov["binv_min"]
+    assert h.max() == ov["h_max"] and h.min() >= ov["h_min"]
+
+
 # ------------------------------------------------------------------ inverse-dynamics FEL
 
 
@@ -201,3 +213,40 @@ def test_periodic_lattice_second_revolution_reuses_the_first():
     second = (th > 2 * math.pi + 0.5) & (th < 4 * math.pi - 0.5)
     rms = lambda m: float(np.sqrt(np.mean(e[m] ** 2)))  # noqa: E731
     assert rms(second) < 0.7 * rms(first)
+
+
+@pytest.mark.parametrize("theta", [0.02, 6.27, 2 * math.pi - 1e-9, 3.1, 4 * math.pi + 0.04])
+def test_periodic_lattice_output_is_the_sum_over_nearest_images(theta):
+    """ĥ_A at any θ (including across the 0/2π seam) is Σ ĉ_ij g(θ - ξ_i) g(θ̇ - ξ_j) over
+    the whole lattice with each node at its periodic image nearest θ, to the patch's ~1e-5."""
+    p, law = _gauss_improved()
+    n = p.n_nodes
+    c = np.random.default_rng(7).uniform(-1.0, 1.0, n)
+    law.ls[:n] = c
+    omega = 0.55
+    law.step(inp(theta=theta, omega=omega, learn=0.0))
+    mesh_t = 2 * math.pi / p.n_theta
+    xi = p.theta_min + mesh_t * np.arange(p.n_theta)
+    d = (theta - xi + math.pi) % (2 * math.pi) - math.pi  # nearest image
+    gt = np.exp(-math.pi * p.sigma2 * d**2)
+    gw = np.exp(-math.pi * p.sigma2 * (omega - (p.omega_min + p.mesh * np.arange(p.n_omega))) ** 2)
+    want = float(gt @ c.reshape(p.n_theta, p.n_omega) @ gw)
+    assert law.sig("h_hat") == pytest.approx(want, abs=1e-4)
+
+
+@pytest.mark.parametrize("theta", [0.05, 6.24, 9.0])
+def test_periodic_lattice_adapts_the_nodes_around_theta(theta):
+    """One learning step moves ĉ_I by -k_a1 (1 - m) s_Δ g_I dt (2.67), g_I at the node's
+    nearest periodic image: the update lands on the nodes around θ, across the seam too."""
+    p, law = _gauss_improved()
+    n = p.n_nodes
+    omega, dt = 0.5, 5e-4
+    law.step(inp(theta=theta, omega=omega, theta_d=theta + 0.01, omega_d=0.6, dt=dt))
+    s_delta, m = law.sig("s_delta"), law.sig("m")
+    assert s_delta != 0.0
+    xi = p.theta_min + (2 * math.pi / p.n_theta) * np.arange(p.n_theta)
+    d = (theta - xi + math.pi) % (2 * math.pi) - math.pi
+    gt = np.exp(-math.pi * p.sigma2 * d**2)
+    gw = np.exp(-math.pi * p.sigma2 * (omega - (p.omega_min + p.mesh * np.arange(p.n_omega))) ** 2)
+    want = -p.k_a1 * (1 - m) * s_delta * dt * np.outer(gt, gw).ravel()
+    np.testing.assert_allclose(law.ls[:n], want, atol=1e-4 * np.abs(want).max())
