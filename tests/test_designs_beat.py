@@ -2,7 +2,7 @@
 whole thesis move, the comparison's repetition counts: FEL 10, Gaussian 5, the improved
 designs their own). Measured (issue 14, `rtctl compare --designs thesis,improved`): thesis /
 improved max error PID 0.039° / 0.012°, sliding 0.124° / 0.012°, adaptive sliding 0.232° /
-0.13°-0.03°, FEL 0.489° / ≈ 0.01°, Gaussian 3.0° / 0.11°; asserted with margin: improved ≤
+0.126°, FEL 0.489° / 0.010°, Gaussian 3.0° / 0.28°; asserted with margin: improved ≤
 0.7 × thesis (the adaptive design, 1.8× better, is the closest)."""
 
 from __future__ import annotations
