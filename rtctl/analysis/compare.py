@@ -235,7 +235,12 @@ def compare(
     from rtctl.analysis.report_md import render
 
     (out / "results.json").write_text(dumps(data, indent=1))
-    (out / "report.md").write_text(render(data))
+    report = render(data)
+    if "designs" in data:
+        from rtctl.analysis.designs_report import with_designs
+
+        report = with_designs(report, data["designs"])
+    (out / "report.md").write_text(report)
     pg.note(f"done: {out / 'report.md'} in {data['wall_s']:.1f} s")
     pg.close()
     return data

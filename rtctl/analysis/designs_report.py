@@ -92,3 +92,13 @@ def designs_section(dd: dict[str, Any]) -> list[str]:
         L.append(f"- **{law}**: {e['designs']['improved']['reasoning']}")
     L.append("")
     return L
+
+
+def with_designs(report: str, dd: dict[str, Any]) -> str:
+    """report.md text with the designs section inserted before its "## Figures" heading (at
+    the end if there is none)."""
+    section = "\n".join(designs_section(dd)) + "\n"
+    i = report.find("\n## Figures\n")
+    if i < 0:
+        return report + "\n" + section
+    return report[: i + 1] + section + report[i + 1 :]

@@ -375,10 +375,6 @@ def render(data: dict[str, Any]) -> str:
         if it["kind"] == "docstring":
             L.append(f"- **{it['law']}**: {it['text']}")
     L.append("")
-    if "designs" in data:
-        from rtctl.analysis.designs_report import designs_section
-
-        L += designs_section(data["designs"])
     L.append("## Figures")
     L.append("")
     captions = {
