@@ -147,3 +147,31 @@ def test_designs_section_marks_a_stopped_run():
     }
     md = "\n".join(designs_section(dd))
     assert "(STOPPED early)" in md and "**worse**" in md and "because |e| shrinks" in md
+
+
+def test_designs_figure_is_written(tmp_path):
+    from rtctl.analysis.designs_figures import designs_figure
+
+    r = dict(_m(0.1, 0.05), step_s=0.001, repetitions=1, repetitions_to_converge=1)
+    dd = {
+        "rigs": ["nominal"],
+        "laws": {"pid": {"designs": {"thesis": {"nominal": r}, "improved": {"nominal": r}}}},
+    }
+    names: list[str] = []
+    designs_figure(dd, tmp_path, names)
+    assert names == ["designs.png"] and (tmp_path / "designs.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("name", ["designs_robustness.toml", "designs_robustness_thesis.toml"])
+def test_robustness_specs_are_valid_and_twins(name):
+    """Both sweep specs load; they share laws, seed and factors (the same plants)."""
+    from pathlib import Path
+
+    from rtctl.analysis.sweep.spec import load_spec
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "examples"
+    s = load_spec(root / name)
+    twin = load_spec(root / "designs_robustness.toml")
+    assert s.laws == twin.laws == ("pid", "sliding", "adaptive-sliding", "gaussian")
+    assert s.n_scenarios == twin.n_scenarios == 40
+    assert [f.field for f in s.factors] == [f.field for f in twin.factors]

@@ -229,6 +229,10 @@ def compare(
         from rtctl.analysis.report_figures import make_figures
 
         figs = make_figures(runs, variant_runs, sweeps, out, sim_rig)
+        if "designs" in data:
+            from rtctl.analysis.designs_figures import designs_figure
+
+            designs_figure(data["designs"], out, figs)
     data["figures"] = figs
     pg.stage("report.md, results.json ...")
     data["wall_s"] = time.perf_counter() - t_start

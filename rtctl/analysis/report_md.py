@@ -403,6 +403,7 @@ def render(data: dict[str, Any]) -> str:
         "pid_nonlinearity.png": "PID error against G(θ) and the integrator lag (dG/dt)/K_i "
         "(the §5.1 / Fig. 4-1 discussion)",
         "rig_comparison.png": "nominal vs experimental RMS error",
+        "designs.png": "thesis vs improved design: max and RMS error per law and rig",
     }
     for name in data.get("figures", []):
         L.append(f"### {captions.get(name, name)}")
