@@ -86,6 +86,7 @@ class DriveInfo:
     device_type: int
     rated_torque_mnm: int
     counts_per_rev: int
+    error_code: int  # 0x603F: the drive's present error (0 none), heard before any EMCY
 
 
 def commission(transport: Transport, s: DriveSetup, where: str) -> DriveInfo:
@@ -145,13 +146,15 @@ def commission(transport: Transport, s: DriveSetup, where: str) -> DriveInfo:
         ):
             step = what
             var.raw = value
+        step = "reading 0x603F error code"
+        error_code = node.sdo[P.OD_ERROR_CODE].raw
         step = "PDO mapping"
         _map_pdo(node.rpdo[1], P.COB_RPDO1 + s.node, P.RPDO1, event_timer=s.rpdo_timeout_ms)
         _map_pdo(node.tpdo[1], P.COB_TPDO1 + s.node, P.TPDO1)
         _map_pdo(node.tpdo[2], P.COB_TPDO2 + s.node, P.TPDO2)
         step = "NMT START"
         node.nmt.send_command(int(P.Nmt.START))
-        return DriveInfo(dev, rated, cpr)
+        return DriveInfo(dev, rated, cpr, error_code)
     except canopen.SdoAbortedError as err:
         raise HalInitError(
             f"drive node {s.node} refused {step}: SDO abort {P.sdo_abort_text(err.code)}"

@@ -218,6 +218,16 @@ class Cia402Hal(Hal):
         """The drive's 402 state from its last statusword (None before one)."""
         return self._power
 
+    @property
+    def statusword(self) -> int:
+        """The drive's last statusword (0 before one)."""
+        return self._sw
+
+    @property
+    def error_code(self) -> int:
+        """The last EMCY error code heard (-1: none since open; 0: an error reset EMCY)."""
+        return self._emcy_code
+
     # ------------------------------------------------------------------ lifecycle
     def _open(self, clock: Clock) -> None:
         self._reset()
@@ -241,7 +251,9 @@ class Cia402Hal(Hal):
             sdo_timeout_s=o["open_timeout_s"],
         )
         try:
-            commission(tr, setup, self.describe_link())
+            info = commission(tr, setup, self.describe_link())
+            if info.error_code:  # a fault from before this host: its EMCY went unheard
+                self._emcy_code = info.error_code
             if not self._cycle(None):
                 raise HalInitError(
                     f"cia402: drive node {self._node} sent no TPDO after NMT START and SYNC "
@@ -264,8 +276,8 @@ class Cia402Hal(Hal):
         if self._power is P.PowerState.FAULT:
             raise HalOperationError(
                 f"drive node {self._node} is in FAULT (error code "
-                f"0x{max(self._emcy_code, 0):04X}); reset it explicitly (Cia402Hal.fault_reset) "
-                "after finding the cause"
+                f"0x{max(self._emcy_code, 0):04X}); after finding the cause reset it "
+                "explicitly: rtctl drive clear-fault --hal cia402 (Cia402Hal.fault_reset)"
             )
         self._send(self._host_hb)  # arms the drive's heartbeat consumer
         end = time.perf_counter() + self.options["enable_timeout_s"]
@@ -296,9 +308,19 @@ class Cia402Hal(Hal):
         self._cycle(P.Controlword.DISABLE_VOLTAGE)
         return self._power
 
+    def control(self, cw: int) -> P.PowerState | None:
+        """Outside a run: one controlword (RPDO + SYNC), then the state the drive reports."""
+        self._cycle(cw)
+        return self._power
+
     def _disable(self) -> None:
         for cw in (P.Controlword.QUICK_STOP, P.Controlword.DISABLE_VOLTAGE):
             self._cycle(cw, min(0.05, self.options["enable_timeout_s"]))
+        self.release()
+
+    def release(self) -> None:
+        """Hand the drive back: its heartbeat consumer off (the host is going away), NMT
+        PRE-OPERATIONAL (no PDOs). Done by disable(); outside a run call it before close()."""
         tr = self._tr
         if tr is not None:
             self._send(P.make_sdo_download(self._node, P.OD_CONSUMER_HEARTBEAT, 1, P.u32(0)))

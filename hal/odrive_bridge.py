@@ -199,8 +199,8 @@ class ODriveHal(CanHal):
         if hb is not None and hb.axis_error:
             raise HalOperationError(
                 f"ODrive node {self._node} has axis error {od.error_names(hb.axis_error)}; "
-                "find the cause, then clear it (hal.clear_errors = true, or odrivetool "
-                "odrv0.clear_errors())"
+                "find the cause, then clear it (rtctl drive clear-fault --hal odrive, "
+                "hal.clear_errors = true, or odrivetool odrv0.clear_errors())"
             )
         self._send(od.make_set_input_torque(self._node, 0.0))
         self._fresh = False  # the loop's first tick uses an estimate that follows the request
@@ -233,6 +233,25 @@ class ODriveHal(CanHal):
     def estop(self) -> bool:
         """Send Estop to the axis (any time; the axis latches ESTOP_REQUESTED)."""
         return self._send(od.make_estop(self._node))
+
+    def clear_errors(self, timeout_s: float | None = None) -> od.Heartbeat:
+        """Outside a run: Clear_Errors, then the first Heartbeat without an axis error
+        (HalTimeoutError if the error stays: its cause is still there)."""
+        self._send(od.make_clear_errors(self._node))
+        t = self.options["enable_timeout_s"] if timeout_s is None else timeout_s
+        return self._wait(lambda hb: hb.axis_error == 0, t)
+
+    def request_state(self, state: od.AxisState, timeout_s: float | None = None) -> od.Heartbeat:
+        """Outside a run: Set_Axis_State ``state``, then the first Heartbeat in that state or
+        with an axis error (the caller checks which)."""
+        self._send(od.make_set_axis_state(self._node, state))
+        t = self.options["enable_timeout_s"] if timeout_s is None else timeout_s
+        return self._wait(lambda hb: hb.axis_state is state or hb.axis_error != 0, t)
+
+    def next_heartbeat(self, timeout_s: float | None = None) -> od.Heartbeat:
+        """The next Heartbeat received (HalTimeoutError if none within ``timeout_s``)."""
+        t = self.options["enable_timeout_s"] if timeout_s is None else timeout_s
+        return self._wait(lambda hb: True, t)
 
     # ------------------------------------------------------------------ real-time path
     def _fill_words(self, sample: np.ndarray) -> None:

@@ -304,7 +304,7 @@ def test_enable_refused_in_fault_until_an_explicit_fault_reset():
         hal.open(LockstepClock())
         try:
             assert hal.power_state is S.FAULT
-            with pytest.raises(HalOperationError, match="FAULT.*fault_reset"):
+            with pytest.raises(HalOperationError, match="FAULT.*clear-fault --hal cia402"):
                 hal.enable()
             assert hal.fault_reset() is S.SWITCH_ON_DISABLED
             assert ld.drive.error_code == 0

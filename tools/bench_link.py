@@ -3,6 +3,7 @@
     .venv/bin/python tools/bench_link.py                      # udp_multicast, serial pty, slcan pty
     .venv/bin/python tools/bench_link.py --links udp --seconds 10
     .venv/bin/python tools/bench_link.py --protocol odrive --links udp slcan   # ODrive, 1 kHz
+    .venv/bin/python tools/bench_link.py --protocol cia402 --links udp         # CiA 402, 1 kHz
 
 Each link is run as the real system runs it, two processes:
 
@@ -48,6 +49,7 @@ from rtctl.core.clock import RealtimeClock  # noqa: E402
 from rtctl.core.config import make_config  # noqa: E402
 from rtctl.core.stats import distribution  # noqa: E402
 
+DRIVE_PROTOCOLS = ("cia402", "odrive")  # off-the-shelf drives: backend named as the protocol, 1 kHz
 ENV = {**os.environ, "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", "/tmp/rtctl-numba-cache")}
 
 
@@ -101,13 +103,14 @@ def host(opts: dict, seconds: float) -> dict:
     import hal as hal_registry
 
     name = opts.pop("name")
-    period = {"period_s": 0.001} if name == "odrive" else {}  # ODrive: 1 kHz at most
+    one_khz = name in DRIVE_PROTOCOLS  # ODrive: 1 kHz at most; CiA 402: 1 kHz by default
+    period = {"period_s": 0.001} if one_khz else {}
     cfg = make_config({"controller": "pid", "hal": {"name": name}, **period})
     h = hal_registry.get_backend(name)({**opts, "open_timeout_s": 30.0}, cfg.rig, cfg.period)
     n = int(seconds / cfg.period)
     cpu = np.zeros(n, np.int64)
     a2w = np.full(n, -1, np.int64)
-    sample = np.zeros(N_SAMPLE, np.float64 if name == "odrive" else np.int64)
+    sample = np.zeros(N_SAMPLE, np.float64 if one_khz else np.int64)
     tcpu = time.thread_time_ns
     perf = time.perf_counter_ns
     h.open(RealtimeClock())
@@ -144,8 +147,8 @@ def host(opts: dict, seconds: float) -> dict:
 
 def bench(link: str, seconds: float, protocol: str = "rtctl") -> dict:
     proc, opts = start_emulator(link, seconds + 60, "--measure-cpu", "--protocol", protocol)
-    if protocol == "odrive":
-        opts["name"] = "odrive"
+    if protocol in DRIVE_PROTOCOLS:
+        opts["name"] = protocol  # the backend of the same name
     try:
         res = host(opts, seconds)
     finally:
@@ -158,10 +161,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--links", nargs="+", default=["udp", "serial", "slcan"])
     p.add_argument("--seconds", type=float, default=5.0)
-    p.add_argument("--protocol", choices=("rtctl", "odrive"), default="rtctl")
+    p.add_argument("--protocol", choices=("rtctl", *DRIVE_PROTOCOLS), default="rtctl")
     args = p.parse_args(argv)
     with open("/proc/loadavg") as fh:
-        rate = "1 kHz, odrive" if args.protocol == "odrive" else "2 kHz"
+        rate = f"1 kHz, {args.protocol}" if args.protocol in DRIVE_PROTOCOLS else "2 kHz"
         print(f"load average before: {fh.read().strip()}  ({rate}, {args.seconds:g} s per link)")
     for link in args.links:
         r = bench(link, args.seconds, args.protocol)

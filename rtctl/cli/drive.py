@@ -1,6 +1,7 @@
 """``rtctl drive status|enable|disable|clear-fault|estop``: talk to a drive outside a run.
 
-Uses the same bridge backends and link flags as ``rtctl run --hal can|serial``. Every command
+Uses the same backends and link flags as ``rtctl run --hal can|serial|cia402|odrive`` (CiA 402
+and ODrive: rtctl.cli.drive_std). Every command
 opens the link, waits for the drive's HEARTBEAT (``--timeout`` s; a clear error if none),
 sends its CONTROL frame if any, waits for the heartbeat that shows the result, and prints the
 drive's state, fault and counters (``--json``: one JSON object). Exit status 0 when the drive
@@ -18,6 +19,7 @@ import time
 from typing import Any
 
 from hal.errors import HalTimeoutError, RtctlError
+from rtctl.cli.drive_std import STANDARD, run_standard
 from rtctl.core.jsonable import dumps
 
 ACTIONS = ("status", "enable", "disable", "clear-fault", "estop")
@@ -49,14 +51,19 @@ def register(sub: Any) -> None:
     p.add_argument(
         "action", choices=ACTIONS, help="status, or the state to ask for (estop latches a fault)"
     )
-    p.add_argument("--hal", choices=("can", "serial"), default="can", help="link backend")
+    p.add_argument(
+        "--hal",
+        choices=("can", "serial", *STANDARD),
+        default="can",
+        help="link backend: can / serial (rtctl protocol), cia402, odrive",
+    )
     p.add_argument("--interface", help="python-can interface: socketcan, slcan, udp_multicast")
     p.add_argument("--channel", help="python-can channel (can0, a pty, an ff11:: IPv6 group)")
     p.add_argument("--bitrate", type=int, help="CAN bit rate, bit/s")
     p.add_argument("--udp-port", type=int, help="udp_multicast UDP port")
     p.add_argument("--port", help="serial port (device or pty)")
     p.add_argument("--baudrate", type=int, help="serial baud rate")
-    p.add_argument("--node", type=int, help="drive node id (default 1)")
+    p.add_argument("--node", type=int, help="drive node id (default 1; odrive 0)")
     p.add_argument("--host", type=int, help="host node id (default 62)")
     p.add_argument("--timeout", type=float, default=2.0, help="s to wait for a heartbeat")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -65,7 +72,8 @@ def register(sub: Any) -> None:
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
     opts: dict[str, Any] = {"open_timeout_s": args.timeout}
-    names = {"can": ("interface", "channel", "bitrate", "udp_port"), "serial": ("port", "baudrate")}
+    can = ("interface", "channel", "bitrate", "udp_port")
+    names = {"can": can, "serial": ("port", "baudrate"), "cia402": can, "odrive": can}
     for name in names[args.hal] + ("node", "host"):
         v = getattr(args, name, None)
         if v is not None:
@@ -80,9 +88,12 @@ def cmd_drive(args: argparse.Namespace) -> int:
     from rtctl.core.clock import RealtimeClock
     from rtctl.core.config import make_config
 
-    cfg = make_config({})
+    period = {"period_s": 0.001} if args.hal in STANDARD else {}  # their 1 kHz default
+    cfg = make_config(period)
     cls = hal_registry.get_backend(args.hal)
     h = cls(_options(args), cfg.rig, cfg.period)
+    if args.hal in STANDARD:
+        return _standard(h, args)
     want = {
         "enable": (ControlCmd.ENABLE, DriveState.ENABLED),
         "disable": (ControlCmd.DISABLE, DriveState.DISABLED),
@@ -130,6 +141,36 @@ def cmd_drive(args: argparse.Namespace) -> int:
             f"  drive counters: bad frames {report['bad_frames']}, rejected commands "
             f"{report['rejected_cmds']}, lost commands {report['lost_cmds']} (mod 65536)"
         )
+        if not ok:
+            print(f"  {args.action}: the drive did not reach the asked state")
+        if report["hint"]:
+            print(f"  note: {report['hint']}")
+    return 0 if ok else 3
+
+
+def _standard(h: Any, args: argparse.Namespace) -> int:
+    """``rtctl drive`` on a CiA 402 drive or an ODrive axis (rtctl.cli.drive_std)."""
+    from rtctl.core.clock import RealtimeClock
+
+    try:
+        h.open(RealtimeClock())
+        ok, report = run_standard(h, args)
+    except HalTimeoutError as err:
+        raise RtctlError(str(err)) from err
+    finally:
+        h.close()
+    report = {"node": h.options["node"], "link": h.describe_link(), **report, "ok": ok}
+    if args.json:
+        print(dumps(report))
+    else:
+        fault = report.get("fault")
+        print(
+            f"{args.hal} drive node {report['node']} on {report['link']}: {report['state']}"
+            + (f" (fault {fault})" if fault not in ("NONE", None) else "")
+        )
+        extra = {k: v for k, v in report.items() if k not in ("node", "link", "state", "fault",
+                                                               "hint", "ok")}  # fmt: skip
+        print("  " + ", ".join(f"{k} {v}" for k, v in extra.items()))
         if not ok:
             print(f"  {args.action}: the drive did not reach the asked state")
         if report["hint"]:
