@@ -32,6 +32,8 @@ from hal.protocols.cia402_od import EDS_PATH
 from hal.protocols.rtctl_drive import Frame
 from hal.transport import Transport
 
+FIRST_SDO_RETRY_S = 0.25  # s between tries of the first SDO request (a drive still booting)
+
 
 class TransportBus(can.BusABC):
     """A python-can bus over a rtctl Transport (classic 11-bit data frames only).
@@ -103,7 +105,7 @@ def commission(transport: Transport, s: DriveSetup, where: str) -> DriveInfo:
     try:
         node.nmt.send_command(int(P.Nmt.PRE_OPERATIONAL))
         step = "reading 0x1000 device type"
-        dev = node.sdo[P.OD_DEVICE_TYPE].raw
+        dev = _first_upload(node, P.OD_DEVICE_TYPE, s.sdo_timeout_s)
         if dev & 0xFFFF != 402:
             raise HalInitError(
                 f"node {s.node} on {where} is not a CiA 402 drive (0x1000 = 0x{dev:08X})"
@@ -169,6 +171,24 @@ def commission(transport: Transport, s: DriveSetup, where: str) -> DriveInfo:
             net.notifier.stop(1.0)
         net.notifier = None
         bus.shutdown()  # the adapter only: the transport stays open
+
+
+def _first_upload(node: Any, index: int, timeout_s: float) -> int:
+    """The first SDO upload, repeated every FIRST_SDO_RETRY_S until ``timeout_s``: a drive that is
+    still booting (or an emulator still starting) misses a single request, and a CiA 301 master
+    retries rather than wait the whole timeout on one lost frame."""
+    end = time.monotonic() + timeout_s
+    saved = node.sdo.RESPONSE_TIMEOUT
+    try:
+        while True:
+            node.sdo.RESPONSE_TIMEOUT = max(0.001, min(FIRST_SDO_RETRY_S, end - time.monotonic()))
+            try:
+                return node.sdo[index].raw
+            except canopen.SdoCommunicationError:
+                if time.monotonic() >= end:
+                    raise
+    finally:
+        node.sdo.RESPONSE_TIMEOUT = saved
 
 
 def _map_pdo(pdo: Any, cob_id: int, entries: tuple[P.Mapped, ...], event_timer: int = 0) -> None:
