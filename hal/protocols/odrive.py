@@ -50,7 +50,7 @@ import struct
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 
-from hal.protocols.rtctl_drive import Frame
+from hal.protocols.rtctl_drive import Frame, frame_fields
 
 PROTOCOL_ID = 3  # this protocol's number in hal.faults (2 is left to CiA 402)
 PROTOCOL_NAME = "odrive_cansimple"
@@ -351,22 +351,9 @@ _LENGTHS = {
 
 def parse(frame: Frame) -> Message | Reject:
     """Decode ``frame`` into a message dataclass, or a :class:`Reject` saying why. Never raises."""
-    try:
-        arb = frame.arbitration_id
-        data = frame.data
-    except AttributeError:
-        return Reject(RejectReason.NOT_A_FRAME, -1, "no arbitration_id/data attributes")
-    if type(arb) is not int:
-        if not isinstance(arb, int) or isinstance(arb, bool):
-            return Reject(RejectReason.NOT_A_FRAME, -1, f"arbitration_id type {type(arb).__name__}")
-        arb = int(arb)
-    if type(data) is not bytes:
-        if not isinstance(data, bytearray | memoryview):
-            return Reject(RejectReason.NOT_A_FRAME, arb, f"data type {type(data).__name__}")
-        try:
-            data = bytes(data)
-        except (TypeError, ValueError, BufferError):
-            return Reject(RejectReason.NOT_A_FRAME, arb, "data not convertible to bytes")
+    arb, data, why = frame_fields(frame)
+    if why:
+        return Reject(RejectReason.NOT_A_FRAME, arb, why)
     if not 0 <= arb <= MAX_STD_ID:
         return Reject(RejectReason.BAD_ID, arb, f"id {arb:#x} outside 0..0x7ff")
     node = arb >> CMD_BITS

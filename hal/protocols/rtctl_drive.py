@@ -378,24 +378,33 @@ _FAULTS = {int(f): f for f in DriveFault}
 _CONTROLS = {int(c): c for c in ControlCmd}
 
 
-def parse(frame: Frame) -> Message | Reject:
-    """Decode ``frame`` into a message dataclass, or a :class:`Reject` saying why. Never raises."""
+def frame_fields(frame: object) -> tuple[int, bytes, str]:
+    """(arbitration id, data as bytes, "") of a frame-like object, or (the id or -1, b"", why
+    it is not a frame). Never raises; every protocol's ``parse`` starts here."""
     try:
-        arb = frame.arbitration_id
-        data = frame.data
+        arb = frame.arbitration_id  # type: ignore[attr-defined]
+        data = frame.data  # type: ignore[attr-defined]
     except AttributeError:
-        return Reject(RejectReason.NOT_A_FRAME, -1, "no arbitration_id/data attributes")
+        return -1, b"", "no arbitration_id/data attributes"
     if type(arb) is not int:
         if not isinstance(arb, int) or isinstance(arb, bool):
-            return Reject(RejectReason.NOT_A_FRAME, -1, f"arbitration_id type {type(arb).__name__}")
+            return -1, b"", f"arbitration_id type {type(arb).__name__}"
         arb = int(arb)
     if type(data) is not bytes:
         if not isinstance(data, bytearray | memoryview):
-            return Reject(RejectReason.NOT_A_FRAME, arb, f"data type {type(data).__name__}")
+            return arb, b"", f"data type {type(data).__name__}"
         try:
             data = bytes(data)
         except (TypeError, ValueError, BufferError):
-            return Reject(RejectReason.NOT_A_FRAME, arb, "data not convertible to bytes")
+            return arb, b"", "data not convertible to bytes"
+    return arb, data, ""
+
+
+def parse(frame: Frame) -> Message | Reject:
+    """Decode ``frame`` into a message dataclass, or a :class:`Reject` saying why. Never raises."""
+    arb, data, why = frame_fields(frame)
+    if why:
+        return Reject(RejectReason.NOT_A_FRAME, arb, why)
     if not 0 <= arb <= MAX_STD_ID:
         return Reject(RejectReason.BAD_ID, arb, f"id {arb:#x} outside 0..0x7ff")
     node = arb >> 5
