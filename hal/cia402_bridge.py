@@ -62,7 +62,6 @@ from hal.base import (
     State,
     Status,
 )
-from hal.bridge import _float_opt, _int_opt
 from hal.can_bridge import CanHal
 from hal.canopen_link import DriveSetup, commission
 from hal.codecs.encoder import encoder_sensor_scales
@@ -70,6 +69,7 @@ from hal.errors import ConfigError, HalInitError, HalOperationError, HalTimeoutE
 from hal.events import Ev
 from hal.faults import FaultCode, FaultReport
 from hal.links import open_can
+from hal.options import check_float, check_int
 from hal.protocols import cia402 as P
 from hal.protocols.cia402_od import DEFAULT_COUNTS_PER_REV
 from hal.protocols.rtctl_drive import Frame
@@ -146,20 +146,20 @@ class Cia402Hal(Hal):
                 )
         out = {**DEFAULTS, **options}
         CanHal._validate_link(out)
-        _int_opt(out, "node", P.NODE_MIN, P.NODE_MAX, "a CANopen node id 1..127")
-        _int_opt(out, "host", P.NODE_MIN, P.NODE_MAX, "a CANopen node id 1..127")
+        check_int(out, "node", P.NODE_MIN, P.NODE_MAX, "a CANopen node id 1..127")
+        check_int(out, "host", P.NODE_MIN, P.NODE_MAX, "a CANopen node id 1..127")
         if out["host"] == out["node"]:
             raise ConfigError("hal.host", out["host"], "a node id other than the drive's")
-        _int_opt(out, "counts_per_rev", 1, 1 << 24, "encoder increments per rev, 1..2**24")
-        _float_opt(out, "rated_torque", 1e-3, 1e4, "N·m")
-        _int_opt(out, "max_torque", 1, 32767, "an integer 1..32767 ‰ of the rated torque")
+        check_int(out, "counts_per_rev", 1, 1 << 24, "encoder increments per rev, 1..2**24")
+        check_float(out, "rated_torque", 1e-3, 1e4, "N·m")
+        check_int(out, "max_torque", 1, 32767, "an integer 1..32767 ‰ of the rated torque")
         for key in ("heartbeat_s", *_MS):
-            _float_opt(out, key, 0.001, 65.0)
-        _int_opt(out, "abort_connection", 0, 3, "0x6007: 0 none, 1 fault, 2 disable, 3 quick stop")
+            check_float(out, key, 0.001, 65.0)
+        check_int(out, "abort_connection", 0, 3, "0x6007: 0 none, 1 fault, 2 disable, 3 quick stop")
         for key in ("open_timeout_s", "enable_timeout_s", "link_timeout_s"):
-            _float_opt(out, key, 0.001, 600.0)
-        _float_opt(out, "read_timeout_s", 0.0, 600.0)
-        _float_opt(out, "stats_interval_s", 0.001, 3600.0)
+            check_float(out, key, 0.001, 600.0)
+        check_float(out, "read_timeout_s", 0.0, 600.0)
+        check_float(out, "stats_interval_s", 0.001, 3600.0)
         if out["heartbeat_s"] >= out["heartbeat_timeout_s"]:
             raise ConfigError(
                 "hal.heartbeat_s", out["heartbeat_s"], "less than hal.heartbeat_timeout_s"

@@ -57,12 +57,12 @@ from hal.base import (
     State,
     Status,
 )
-from hal.bridge import _float_opt, _int_opt
 from hal.can_bridge import CanHal
 from hal.codecs.encoder import posvel_sensor_scales
 from hal.errors import ConfigError, HalOperationError, HalTimeoutError
 from hal.events import Ev
 from hal.faults import FaultCode, FaultReport
+from hal.options import check_float, check_int
 from hal.protocols import odrive as od
 from hal.protocols.rtctl_drive import Frame
 
@@ -113,14 +113,14 @@ class ODriveHal(CanHal):
         node = opts.pop("node", 0)
         out = super().validate_options(opts)  # the common and CAN options (node: rtctl's)
         out["node"] = node
-        _int_opt(out, "node", od.NODE_MIN, od.NODE_MAX, "an ODrive axis node id 0..63")
+        check_int(out, "node", od.NODE_MIN, od.NODE_MAX, "an ODrive axis node id 0..63")
         return out
 
     @classmethod
     def _validate_link(cls, out: dict[str, Any]) -> None:
         CanHal._validate_link(out)
-        _float_opt(out, "torque_limit", 1e-6, 1e4, "N·m")
-        _float_opt(out, "heartbeat_timeout_s", 0.0, 600.0)
+        check_float(out, "torque_limit", 1e-6, 1e4, "N·m")
+        check_float(out, "heartbeat_timeout_s", 0.0, 600.0)
         if not isinstance(out["clear_errors"], bool):
             raise ConfigError("hal.clear_errors", out["clear_errors"], "true or false")
         if out["velocity"] not in VELOCITY_SOURCES:

@@ -181,4 +181,3 @@ def home_unwrap(phi: float, cycles: float, theta_ref: float) -> float:
     angle ``theta_ref`` (rad, mechanical)."""
     ref_e = cycles * theta_ref
     return ref_e + wrap_pi(phi - ref_e)
-
