@@ -395,3 +395,18 @@ def test_emergency_detail_at_the_float32_limit_stays_finite():
     f32_max = 3.4028234663852886e38
     assert parse(make_emergency(1, DriveFault.OVERSPEED, 0, f32_max)).detail == f32_max
     assert parse(make_emergency(1, DriveFault.OVERSPEED, 0, -f32_max)).detail == -f32_max
+
+
+def test_records_compare_by_type_and_value():
+    """Frames and messages are NamedTuples, but a message never equals another kind (or a bare
+    tuple) holding the same numbers; equal records hash alike; records are immutable."""
+    from hal.protocols.rtctl_drive import Frame, ResolverSample, TorqueCommand
+
+    assert ResolverSample(1, 2, 3, 4) == ResolverSample(1, 2, 3, 4)
+    assert ResolverSample(1, 2, 3, 4) != TorqueCommand(1, 2, 3, 4)
+    assert not (ResolverSample(1, 2, 3, 4) == (1, 2, 3, 4))
+    assert Frame(0x24, b"\x01") != (0x24, b"\x01")
+    assert hash(Frame(0x24, b"\x01")) == hash(Frame(0x24, b"\x01"))
+    assert [Frame(1, b"")] == [Frame(1, b"")]
+    with pytest.raises(AttributeError):
+        Frame(1, b"").data = b"x"  # type: ignore[misc]
