@@ -289,6 +289,8 @@ class UdpMulticastTransport(Transport):
         return self._rx.fileno()
 
     def _recv(self, timeout_s: float) -> list[Frame]:
+        # One poll per datagram kept plus one that finds the socket empty; the first poll is
+        # also the wait (poll takes ms and rounds up, so a wait never ends early).
         out: list[Frame] = []
         stamps = self.rx_ns = []
         rx = self._rx
@@ -300,39 +302,40 @@ class UdpMulticastTransport(Transport):
         fd = rx.fileno()
         stamp = self._stamp if self._stamps else None
         off = -1
-        deadline = 0.0
+        deadline = time.perf_counter() + timeout_s if timeout_s > 0 else 0.0
+        wait_ms = timeout_s * 1e3 if timeout_s > 0 else 0
         while len(out) < MAX_RECV_PER_CALL:
-            if not ready(0):
-                if out or timeout_s <= 0:
+            if not ready(wait_ms):
+                if out or not deadline:
                     break
-                if not deadline:
-                    deadline = time.perf_counter() + timeout_s
-                left = deadline - time.perf_counter()
-                if left <= 0 or not select.select([rx], [], [], left)[0]:
+                wait_ms = (deadline - time.perf_counter()) * 1e3  # woken early (a signal)
+                if wait_ms <= 0:
                     break
+                continue
             try:
                 d, src = recvfrom(MAX_DATAGRAM)
             except BlockingIOError:
                 continue
             if src[0] not in own:
                 counts["foreign"] += 1
-                continue
-            if src[1] == txp:
+            elif src[1] == txp:
                 counts["echo"] += 1
-                continue
-            fr = decode(d)
-            if fr is None:
+            elif (fr := decode(d)) is None:
                 counts["malformed"] += 1
-                continue
-            out.append(Frame(fr[0], fr[1]))
-            if stamp is not None:
-                fcntl.ioctl(fd, SIOCGSTAMPNS, stamp)
-                if off < 0:
-                    off = time.time_ns() - time.perf_counter_ns()
-                sec, nsec = _TIMESPEC.unpack(stamp)
-                stamps.append(sec * 1_000_000_000 + nsec - off)
             else:
-                stamps.append(time.perf_counter_ns())
+                out.append(Frame(fr[0], fr[1]))
+                wait_ms = 0  # a frame kept: from now on only drain
+                if stamp is not None:
+                    fcntl.ioctl(fd, SIOCGSTAMPNS, stamp)
+                    if off < 0:
+                        off = time.time_ns() - time.perf_counter_ns()
+                    sec, nsec = _TIMESPEC.unpack(stamp)
+                    stamps.append(sec * 1_000_000_000 + nsec - off)
+                else:
+                    stamps.append(time.perf_counter_ns())
+                continue
+            if deadline and not out:  # a datagram dropped: wait on for what is left
+                wait_ms = max(0.0, (deadline - time.perf_counter()) * 1e3)
         return out
 
     def _send(self, frames: list[Frame]) -> int:

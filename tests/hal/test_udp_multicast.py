@@ -209,3 +209,33 @@ def test_own_echo_is_dropped_in_user_space_without_the_kernel_filter():
         assert ours.counts["echo"] == 1
     finally:
         ours.close()
+
+
+def test_a_dropped_datagram_does_not_end_the_wait():
+    """recv(timeout) waits on after a datagram it drops (malformed here) and returns the frame
+    that arrives later in the same wait; a call whose wait sees only a dropped datagram
+    returns nothing. (Times here are 20x apart; no duration is asserted.)"""
+    import threading
+
+    group, port = _group()
+    rx = UdpMulticastTransport(group, port)
+    tx = _raw_sender()
+    good = make_sample(1, 4, 5, 6)
+
+    def later() -> None:
+        tx.sendto(b"\x92\xc1garbage", (group, port))
+        time.sleep(0.1)
+        tx.sendto(encode(good.arbitration_id, good.data), (group, port))
+
+    try:
+        t = threading.Thread(target=later)
+        t.start()
+        assert rx.recv(5.0) == [good]
+        t.join()
+        assert rx.rx_errors == 1
+        tx.sendto(b"\x92\xc1garbage", (group, port))
+        assert rx.recv(0.2) == []
+        assert rx.rx_errors == 2
+    finally:
+        tx.close()
+        rx.close()
