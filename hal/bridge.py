@@ -65,13 +65,16 @@ from hal.base import (
 from hal.errors import ConfigError, HalInitError, HalOperationError, HalTimeoutError
 from hal.events import Ev
 from hal.faults import FaultCode, FaultReport
+from hal.options import check_float, check_int
 from hal.protocols.rtctl_drive import (
     CODE_BITS,
     CODE_MAX,
+    LEN_RESOLVER_SAMPLE,
     NODE_MAX,
     NODE_MIN,
     PROTOCOL_ID,
     SEQ_MASK,
+    Cmd,
     Control,
     ControlCmd,
     DriveFault,
@@ -83,9 +86,11 @@ from hal.protocols.rtctl_drive import (
     RejectReason,
     ResolverSample,
     TorqueCommand,
+    arbitration_id,
     make_control,
     make_torque_command,
     parse,
+    sample_fields,
     seq_delta,
 )
 from hal.transport import Transport
@@ -113,23 +118,6 @@ COMMON_DEFAULTS: dict[str, Any] = {
 }
 
 
-def _int_opt(out: dict[str, Any], key: str, lo: int, hi: int, what: str = "") -> None:
-    v = out[key]
-    if not (type(v) is int and lo <= v <= hi):
-        raise ConfigError(f"hal.{key}", v, what or f"an integer {lo}..{hi}")
-
-
-def _float_opt(out: dict[str, Any], key: str, lo: float, hi: float, unit: str = "s") -> None:
-    v = out[key]
-    if (
-        isinstance(v, bool)
-        or not isinstance(v, int | float)
-        or not (math.isfinite(v) and lo <= v <= hi)
-    ):
-        raise ConfigError(f"hal.{key}", v, f"a number in [{lo:g}, {hi:g}] {unit}")
-    out[key] = float(v)
-
-
 class BridgeHal(Hal):
     """Shared logic of the drive-link backends. Subclasses define the link options/transport."""
 
@@ -154,6 +142,7 @@ class BridgeHal(Hal):
         self._wrap = transport_wrapper
         self._node: int = o["node"]
         self._host: int = o["host"]
+        self._sample_id = arbitration_id(self._node, Cmd.RESOLVER_SAMPLE)
         self._period_ns = int(round(period_s * 1e9))
         rt = o["read_timeout_s"] or max(
             2.0 * period_s, o["link_timeout_s"] / READS_PER_LINK_TIMEOUT
@@ -188,17 +177,17 @@ class BridgeHal(Hal):
                     f"an option of the {cls.name!r} backend: " + ", ".join(sorted(defaults)),
                 )
         out = {**defaults, **options}
-        _int_opt(out, "node", NODE_MIN, NODE_MAX, f"a drive node id {NODE_MIN}..{NODE_MAX}")
-        _int_opt(out, "host", NODE_MIN, NODE_MAX, f"a host node id {NODE_MIN}..{NODE_MAX}")
+        check_int(out, "node", NODE_MIN, NODE_MAX, f"a drive node id {NODE_MIN}..{NODE_MAX}")
+        check_int(out, "host", NODE_MIN, NODE_MAX, f"a host node id {NODE_MIN}..{NODE_MAX}")
         if out["pace"] not in PACES:
             raise ConfigError("hal.pace", out["pace"], "'drive' (blocking read) or 'host'")
         if out["timestamps"] not in TIMESTAMPS:
             raise ConfigError("hal.timestamps", out["timestamps"], "'drive' or 'receive'")
-        _float_opt(out, "open_timeout_s", 0.001, 600.0)
-        _float_opt(out, "enable_timeout_s", 0.001, 600.0)
-        _float_opt(out, "read_timeout_s", 0.0, 600.0)
-        _float_opt(out, "link_timeout_s", 0.001, 600.0)
-        _float_opt(out, "stats_interval_s", 0.001, 3600.0)
+        check_float(out, "open_timeout_s", 0.001, 600.0)
+        check_float(out, "enable_timeout_s", 0.001, 600.0)
+        check_float(out, "read_timeout_s", 0.0, 600.0)
+        check_float(out, "link_timeout_s", 0.001, 600.0)
+        check_float(out, "stats_interval_s", 0.001, 3600.0)
         cls._validate_link(out)
         return out
 
@@ -445,18 +434,19 @@ class BridgeHal(Hal):
         stamps = tr.rx_ns
         self.link_counters["rx_frames"] += len(frames)
         log = self.frame_log
-        if log is not None:
-            clock = self._clock
-            t = clock.now_ns() - time.perf_counter_ns() if clock is not None else 0
-            for f, rx in zip(frames, stamps, strict=True):
-                try:  # on the run's clock
-                    log(self._tick, t + rx, FRAME_RX, f.arbitration_id, f.data)
-                except Exception:  # noqa: BLE001 - a frame the log cannot hold is still handled
-                    pass
-                self._handle(f, rx)
-        else:
-            for f, rx in zip(frames, stamps, strict=True):
-                self._handle(f, rx)
+        if log is None:
+            handle = self._handle
+            for i, f in enumerate(frames):
+                handle(f, stamps[i])
+            return
+        clock = self._clock
+        t = clock.now_ns() - time.perf_counter_ns() if clock is not None else 0
+        for f, rx in zip(frames, stamps, strict=True):
+            try:  # on the run's clock
+                log(self._tick, t + rx, FRAME_RX, f.arbitration_id, f.data)
+            except Exception:  # noqa: BLE001 - a frame the log cannot hold is still handled
+                pass
+            self._handle(f, rx)
 
     def _count_rx_errors(self) -> None:
         """The transport's receive error totals into the link counters (stats, close)."""
@@ -471,6 +461,16 @@ class BridgeHal(Hal):
             c["framing_errors"] = dec.stats.cobs + dec.stats.length
 
     def _handle(self, f: Frame, rx_perf: int) -> None:
+        data = f.data
+        if (
+            f.arbitration_id == self._sample_id
+            and type(data) is bytes
+            and len(data) == LEN_RESOLVER_SAMPLE
+        ):  # this drive's sample, once per tick: decoded without building a message
+            self._heard_any = True
+            self._last_heard = rx_perf
+            self._on_sample(*sample_fields(data), rx_perf)
+            return
         c = self.link_counters
         msg = parse(f)
         if type(msg) is Reject:
@@ -490,19 +490,20 @@ class BridgeHal(Hal):
         self._heard_any = True
         self._last_heard = rx_perf
         if kind is ResolverSample:
-            self._on_sample(msg, rx_perf)  # type: ignore[arg-type]
+            m: ResolverSample = msg  # type: ignore[assignment]
+            self._on_sample(m.sin_code, m.cos_code, m.counter, rx_perf)
         elif kind is Heartbeat:
             self._on_heartbeat(msg)  # type: ignore[arg-type]
         elif kind is Emergency:
             self._on_emergency(msg)  # type: ignore[arg-type]
 
-    def _on_sample(self, m: ResolverSample, rx_perf: int) -> None:
+    def _on_sample(self, sin_code: int, cos_code: int, counter: int, rx_perf: int) -> None:
         c = self.link_counters
         c["samples"] += 1
         if self._raw is None:
-            self._n = m.counter
+            self._n = counter
         else:
-            d = seq_delta(m.counter, self._raw, 16)
+            d = seq_delta(counter, self._raw, 16)
             if d == 0:
                 c["duplicated"] += 1
                 return
@@ -517,9 +518,9 @@ class BridgeHal(Hal):
             if self._fresh and self.state is State.ENABLED:  # not the samples after the run
                 c["skipped"] += 1
             self._n += d
-        self._raw = m.counter
-        self._sin = m.sin_code
-        self._cos = m.cos_code
+        self._raw = counter
+        self._sin = sin_code
+        self._cos = cos_code
         self._rx_perf = rx_perf
         self._fresh = True
 

@@ -269,6 +269,10 @@ MUTANTS: tuple[Mutant, ...] = (
       'largest float32 detail sent as inf'),
     M('proto-len-check', 'protocol', 'if n != LEN_TORQUE_COMMAND:', 'if n < LEN_TORQUE_COMMAND:',
       'over-long torque command accepted'),
+    M('proto-sample-cos-shift', 'protocol', 'return v & 0xFFF, (v >> 12) & 0xFFF, v >> 24',
+      'return v & 0xFFF, (v >> 11) & 0xFFF, v >> 24', 'sample cosine code read one bit low'),
+    M('proto-record-eq-type', 'protocol', 'return type(a) is type(b) and tuple.__eq__(a, b)',
+      'return tuple.__eq__(a, b)', 'a message equals another kind holding the same numbers'),
     # ------------------------------------------------------------ framing
     M('fr-crc-init', 'framing', 'crc: int = 0xFFFF', 'crc: int = 0',
       'CRC init 0 (XMODEM, not CCITT-FALSE)'),

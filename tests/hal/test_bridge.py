@@ -180,3 +180,39 @@ def test_enable_refused_while_the_drive_is_in_fault():
             hal.close()
     assert (Ev.DRIVE_STATE, 0, 2, 4, 0) in [tuple(e) for e in events]  # DISABLED->FAULT(ESTOP)
     assert not any(e[0] == Ev.FAULT and e[1] == FaultCode.DRIVE_FAULT for e in events)
+
+
+def test_sample_fast_path_equals_the_parse_path():
+    """The per-tick path decodes this drive's RESOLVER_SAMPLE without building a message; a
+    frame-like object with a bytearray takes parse(). Both leave the bridge in the same state,
+    for an in-order sample, a gap, a duplicate and another node's sample."""
+    from dataclasses import dataclass
+
+    from hal.protocols.rtctl_drive import make_sample
+
+    @dataclass
+    class Like:
+        arbitration_id: int
+        data: bytearray
+
+    cfg = _cfg()
+    opts = {"interface": "udp_multicast", "channel": "ff11::7:1", "node": 3}
+    fast, slow = CanHal(opts, cfg.rig, cfg.period), CanHal(opts, cfg.rig, cfg.period)
+    frames = [make_sample(3, 100, 4000, 7), make_sample(3, 101, 3999, 10),
+              make_sample(3, 101, 3999, 10), make_sample(4, 1, 2, 11),
+              make_sample(3, 0, 4095, 12)]  # fmt: skip
+    for k, f in enumerate(frames):
+        fast._handle(f, 1000 + k)
+        slow._handle(Like(f.arbitration_id, bytearray(f.data)), 1000 + k)
+        state = [
+            (h._sin, h._cos, h._raw, h._n, h._fresh, h._rx_perf, h._last_heard, h._heard_any)
+            for h in (fast, slow)
+        ]
+        assert state[0] == state[1]
+    assert fast.link_counters == slow.link_counters
+    assert (fast._sin, fast._cos, fast._n) == (0, 4095, 12)
+    assert fast._last_heard == 1004  # samples alone keep the link alive
+    c = fast.link_counters
+    assert (c["samples"], c["lost"], c["duplicated"], c["other_node"]) == (4, 3, 1, 1)
+    fast.close()
+    slow.close()
