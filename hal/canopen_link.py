@@ -19,6 +19,7 @@ reaction 0x6007; RPDO1 (controlword, target torque; event timer = RPDO timeout) 
 from __future__ import annotations
 
 import collections
+import logging
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -179,6 +180,9 @@ def _first_upload(node: Any, index: int, timeout_s: float) -> int:
     retries rather than wait the whole timeout on one lost frame."""
     end = time.monotonic() + timeout_s
     saved = node.sdo.RESPONSE_TIMEOUT
+    client_log = logging.getLogger("canopen.sdo.client")  # logs each retry's abort as an error
+    saved_level = client_log.level
+    client_log.setLevel(logging.CRITICAL)  # a retry is expected; the final failure still raises
     try:
         while True:
             node.sdo.RESPONSE_TIMEOUT = max(0.001, min(FIRST_SDO_RETRY_S, end - time.monotonic()))
@@ -189,6 +193,7 @@ def _first_upload(node: Any, index: int, timeout_s: float) -> int:
                     raise
     finally:
         node.sdo.RESPONSE_TIMEOUT = saved
+        client_log.setLevel(saved_level)
 
 
 def _map_pdo(pdo: Any, cob_id: int, entries: tuple[P.Mapped, ...], event_timer: int = 0) -> None:
