@@ -24,6 +24,13 @@ Printed per link:
   (the emulator counts them); ``arrival→wake``: from the sample's arrival (kernel stamp on
   udp_multicast, read time on the ptys) to the host having it (median, p99, max).
 
+- ``floor`` (udp, printed first): the same exchange on the same multicast sockets (opened by
+  hal.udp_multicast, so the group binding and the kernel echo filter are the ones the link
+  uses) with no rtctl code per tick: the host blocks in ``poll``, drains with ``recvfrom`` and
+  answers with one ``sendto``; the peer, paced like the emulator (sleep, then spin to each
+  deadline), drains and sends one sample-sized datagram. What this machine charges for one
+  datagram each way per tick; the protocols' figures are printed as ratios to it.
+
 Before 2026-12 this tool measured the round trip with a host-paced spinning host, and its "CPU
 per tick" (190–250 µs) included the ~150 µs spin before each deadline. Timing on a shared VM is
 noisy: run it a few times, with ``cat /proc/loadavg``, and report the spread.
@@ -33,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
 import signal
@@ -157,15 +165,118 @@ def bench(link: str, seconds: float, protocol: str = "rtctl") -> dict:
     return res
 
 
+def _floor_sockets(group: str, port: int) -> tuple:
+    """(rx socket, tx socket, destination) of a udp_multicast transport, for the floor."""
+    from hal.udp_multicast import UdpMulticastTransport
+
+    tr = UdpMulticastTransport(group, port, stamps=False)
+    return tr, tr._rx, tr._tx, tr._dest
+
+
+def floor_peer(group: str, port: int, seconds: float) -> None:
+    """The floor's emulator side (a subprocess): 2 kHz absolute deadlines, drain + one send per
+    tick; prints its thread CPU per tick (drain + send, as the emulator's link figure) as JSON."""
+    import select
+
+    from hal.udp_multicast import encode
+
+    tr, rx, tx, dest = _floor_sockets(group, port)
+    ready = select.poll()
+    ready.register(rx.fileno(), select.POLLIN)
+    datagram = encode(0x24, bytes(5))  # a RESOLVER_SAMPLE's size
+    period, spin = 500_000, 150_000
+    perf, tcpu = time.perf_counter_ns, time.thread_time_ns
+    n = int(seconds * 2000)
+    cpu = got = 0
+    t0 = perf()
+    for k in range(n):
+        deadline = t0 + k * period
+        left = deadline - perf() - spin
+        if left > 0:
+            time.sleep(left * 1e-9)
+        while perf() < deadline:
+            pass
+        c0 = tcpu()
+        while ready.poll(0):
+            try:
+                rx.recvfrom(4096)
+                got += 1
+            except BlockingIOError:
+                break
+        tx.sendto(datagram, dest)
+        cpu += tcpu() - c0
+    tr.close()
+    print(json.dumps({"cpu_link_ns_per_tick": cpu // max(n, 1), "received": got}), flush=True)
+
+
+def floor(seconds: float) -> dict:
+    """The udp floor: this process as the host, ``floor_peer`` as the emulator."""
+    import select
+
+    from hal.udp_multicast import encode
+
+    group, port = random_group()
+    tr, rx, tx, dest = _floor_sockets(group, port)
+    peer = subprocess.Popen(
+        [sys.executable, os.path.abspath(__file__), "--floor-peer", group, str(port), str(seconds)],
+        env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    ready = select.poll()
+    ready.register(rx.fileno(), select.POLLIN)
+    datagram = encode(0x23, bytes(4))  # a TORQUE_COMMAND's size
+    tcpu = time.thread_time_ns
+    n = int(seconds * 2000)
+    cpu = np.zeros(n, np.int64)
+    k = 0
+    try:
+        while k < n and peer.poll() is None:
+            c0 = tcpu()
+            if not ready.poll(100):
+                continue  # the peer is still starting
+            while ready.poll(0):
+                try:
+                    rx.recvfrom(4096)
+                except BlockingIOError:
+                    break
+            tx.sendto(datagram, dest)
+            cpu[k] = tcpu() - c0
+            k += 1
+        out, err = peer.communicate(timeout=seconds + 30)
+    finally:
+        if peer.poll() is None:
+            peer.kill()
+        tr.close()
+    rep = json.loads(out.decode().strip().splitlines()[-1]) if out.strip() else {}
+    done = cpu[:k]
+    return {"ticks": int(k), "cpu": distribution(done), "emulator": rep}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--links", nargs="+", default=["udp", "serial", "slcan"])
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--protocol", choices=("rtctl", *DRIVE_PROTOCOLS), default="rtctl")
+    p.add_argument("--no-floor", action="store_true", help="skip the udp floor measurement")
+    p.add_argument("--floor-peer", nargs=3, metavar=("GROUP", "PORT", "SECONDS"),
+                   help=argparse.SUPPRESS)  # fmt: skip
     args = p.parse_args(argv)
+    if args.floor_peer:
+        floor_peer(args.floor_peer[0], int(args.floor_peer[1]), float(args.floor_peer[2]))
+        return 0
     with open("/proc/loadavg") as fh:
         rate = f"1 kHz, {args.protocol}" if args.protocol in DRIVE_PROTOCOLS else "2 kHz"
         print(f"load average before: {fh.read().strip()}  ({rate}, {args.seconds:g} s per link)")
+    base_host = base_emu = math.nan
+    if "udp" in args.links and not args.no_floor:
+        f = floor(args.seconds)
+        base_host = f["cpu"]["median_us"]
+        base_emu = f["emulator"].get("cpu_link_ns_per_tick", math.nan) / 1e3
+        print(
+            f"floor   ticks {f['ticks']:>6}  host CPU/tick median {base_host:6.1f} µs "
+            f"p99 {f['cpu']['p99_us']:6.1f}  |  emulator link/tick {base_emu:6.1f} µs  "
+            "(udp, same sockets, no rtctl code per tick)",
+            flush=True,
+        )
     for link in args.links:
         r = bench(link, args.seconds, args.protocol)
         e = r["emulator"]
@@ -177,11 +288,23 @@ def main(argv: list[str] | None = None) -> int:
             f"p99 {c['p99_us']:6.1f} mean {r['cpu_mean_us']:6.1f}  |  emulator link/tick "
             f"{loop.get('cpu_link_ns_per_tick', 0) / 1e3:6.1f} µs, tick/tick "
             f"{loop.get('cpu_tick_ns_per_tick', 0) / 1e3:6.1f} µs  |  same-cycle "
-            f"{100 * (e.get('same_cycle') or 0):6.2f} %  |  arrival→wake median "
-            f"{a.get('median_us', float('nan')):6.1f} p99 {a.get('p99_us', float('nan')):7.1f} "
-            f"max {a.get('max_us', float('nan')):8.1f} µs  (skipped {r['skipped']})",
+            f"{100 * (e.get('same_cycle') or 0):6.2f} %  |  "
+            + (
+                f"arrival→wake median {a['median_us']:6.1f} p99 {a['p99_us']:7.1f} "
+                f"max {a['max_us']:8.1f} µs"
+                if a
+                else "arrival→wake n/a (the host sends SYNC and owns the clock)"
+            )
+            + f"  (skipped {r['skipped']})",
             flush=True,
         )
+        if link == "udp" and math.isfinite(base_host):
+            emu = loop.get("cpu_link_ns_per_tick", math.nan) / 1e3
+            print(
+                f"        vs floor: host {c['median_us'] / base_host:4.2f}×, "
+                f"emulator {emu / base_emu:4.2f}×",
+                flush=True,
+            )
     with open("/proc/loadavg") as fh:
         print(f"load average after: {fh.read().strip()}")
     return 0
