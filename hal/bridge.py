@@ -50,8 +50,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hal.base import (
-    FRAME_RX,
-    FRAME_TX,
     SMP_SEQ,
     SMP_T_NS,
     SMP_W0,
@@ -65,6 +63,7 @@ from hal.base import (
 from hal.errors import ConfigError, HalInitError, HalOperationError, HalTimeoutError
 from hal.events import Ev
 from hal.faults import FaultCode, FaultReport
+from hal.frame_io import FrameIO
 from hal.options import check_float, check_int
 from hal.protocols.rtctl_drive import (
     CODE_BITS,
@@ -118,7 +117,7 @@ COMMON_DEFAULTS: dict[str, Any] = {
 }
 
 
-class BridgeHal(Hal):
+class BridgeHal(FrameIO, Hal):
     """Shared logic of the drive-link backends. Subclasses define the link options/transport."""
 
     has_truth: ClassVar[bool] = False
@@ -409,45 +408,6 @@ class BridgeHal(Hal):
         return Status.OK
 
     # ------------------------------------------------------------------ frames
-    def _send(self, frame: Frame) -> bool:
-        tr = self._tr
-        if tr is None:
-            return False
-        if tr.send([frame]) != 1:
-            self.link_counters["send_errors"] += 1
-            return False
-        self.link_counters["tx_frames"] += 1
-        log = self.frame_log
-        if log is not None:
-            t = self._clock.now_ns() if self._clock is not None else 0
-            log(self._tick, t, FRAME_TX, frame.arbitration_id, frame.data)
-        return True
-
-    def _poll(self, timeout_s: float) -> None:
-        tr = self._tr
-        if tr is None:
-            return
-        frames = tr.recv(timeout_s)
-        if not frames:
-            return
-        # each frame's arrival, perf_counter_ns (kernel stamps where the transport has them)
-        stamps = tr.rx_ns
-        self.link_counters["rx_frames"] += len(frames)
-        log = self.frame_log
-        if log is None:
-            handle = self._handle
-            for i, f in enumerate(frames):
-                handle(f, stamps[i])
-            return
-        clock = self._clock
-        t = clock.now_ns() - time.perf_counter_ns() if clock is not None else 0
-        for f, rx in zip(frames, stamps, strict=True):
-            try:  # on the run's clock
-                log(self._tick, t + rx, FRAME_RX, f.arbitration_id, f.data)
-            except Exception:  # noqa: BLE001 - a frame the log cannot hold is still handled
-                pass
-            self._handle(f, rx)
-
     def _count_rx_errors(self) -> None:
         """The transport's receive error totals into the link counters (stats, close)."""
         tr = self._tr

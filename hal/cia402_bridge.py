@@ -46,8 +46,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hal.base import (
-    FRAME_RX,
-    FRAME_TX,
     SMP_SEQ,
     SMP_T_NS,
     SMP_W0,
@@ -68,6 +66,7 @@ from hal.codecs.encoder import encoder_sensor_scales
 from hal.errors import ConfigError, HalInitError, HalOperationError, HalTimeoutError
 from hal.events import Ev
 from hal.faults import FaultCode, FaultReport
+from hal.frame_io import FrameIO
 from hal.links import open_can
 from hal.options import check_float, check_int
 from hal.protocols import cia402 as P
@@ -101,7 +100,7 @@ DEFAULTS: dict[str, Any] = {
 _MS = ("heartbeat_timeout_s", "drive_heartbeat_s", "rpdo_timeout_s")
 
 
-class Cia402Hal(Hal):
+class Cia402Hal(FrameIO, Hal):
     """A CiA 402 drive in cyclic synchronous torque over CANopen."""
 
     name: ClassVar[str] = "cia402"
@@ -189,6 +188,7 @@ class Cia402Hal(Hal):
         self._sw = self._pos = self._vel = self._tq = 0
         self._t_sync = 0
         self._last_heard = time.perf_counter_ns()
+        self._last_any = 0  # perf_counter_ns of the drive's last heartbeat or EMCY
         self._power: P.PowerState | None = None
         self._nmt: int | None = None
         self._emcy_code = -1
@@ -410,40 +410,6 @@ class Cia402Hal(Hal):
             self._poll(left * 1e-9)
 
     # ------------------------------------------------------------------ frames
-    def _send(self, frame: Frame) -> bool:
-        tr = self._tr
-        if tr is None:
-            return False
-        if tr.send([frame]) != 1:
-            self.link_counters["send_errors"] += 1
-            return False
-        self.link_counters["tx_frames"] += 1
-        log = self.frame_log
-        if log is not None:
-            t = self._clock.now_ns() if self._clock is not None else 0
-            log(self._tick, t, FRAME_TX, frame.arbitration_id, frame.data)
-        return True
-
-    def _poll(self, timeout_s: float) -> None:
-        tr = self._tr
-        if tr is None:
-            return
-        frames = tr.recv(timeout_s)
-        if not frames:
-            return
-        self.link_counters["rx_frames"] += len(frames)
-        log = self.frame_log
-        t = 0
-        if log is not None and self._clock is not None:
-            t = self._clock.now_ns() - time.perf_counter_ns()
-        for f, rx in zip(frames, tr.rx_ns, strict=True):
-            if log is not None:
-                try:
-                    log(self._tick, t + rx, FRAME_RX, f.arbitration_id, f.data)
-                except Exception:  # noqa: BLE001 - a frame the log cannot hold is still handled
-                    pass
-            self._handle(f, rx)
-
     def _handle(self, f: Frame, rx: int) -> None:
         cid, data = f.arbitration_id, f.data
         c = self.link_counters
@@ -469,6 +435,7 @@ class Cia402Hal(Hal):
                 c["bad_length"] += 1
                 return
             c["emergencies"] += 1
+            self._last_any = rx
             self._event(Ev.DRIVE_STATE_402, -1, -1, em.code, em.register)
             if em.code != P.EC_NONE:
                 self._emcy_code = em.code
@@ -477,6 +444,7 @@ class Cia402Hal(Hal):
             if len(data) != 1:
                 c["bad_length"] += 1
                 return
+            self._last_any = rx
             self._nmt = data[0]
             if self.state is State.ENABLED and data[0] != P.NmtState.OPERATIONAL:
                 self._drive_faulted(self._emcy_code)  # the drive left OPERATIONAL
@@ -516,8 +484,10 @@ class Cia402Hal(Hal):
             return
         self._faulted = True
         self.link_counters["link_lost"] += 1
-        silent = (time.perf_counter_ns() - self._last_heard) * 1e-9
-        self.fault_report = FaultReport(FaultCode.LINK_LOST, silent, silent, P.PROTOCOL_ID)
+        now = time.perf_counter_ns()
+        silent = (now - self._last_heard) * 1e-9  # TPDOs: what keeps the link alive
+        any_s = (now - max(self._last_heard, self._last_any)) * 1e-9
+        self.fault_report = FaultReport(FaultCode.LINK_LOST, silent, any_s, P.PROTOCOL_ID)
 
     def _event(self, code: Ev, a0: float = 0, a1: float = 0, a2: float = 0, a3: float = 0) -> None:
         log = self.event_log
