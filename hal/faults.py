@@ -51,7 +51,9 @@ PROTOCOLS: dict[int, tuple[str, Callable[[int, float], str]]] = {
 class FaultReport:
     """A fault a backend detected: what the host's loop stops with and reports.
 
-    ``detail``: for DRIVE_FAULT the protocol's fault number, for LINK_LOST the silence (s);
+    ``detail``: for DRIVE_FAULT the protocol's fault number, for LINK_LOST the silence (s) of
+    what keeps the link alive (the samples; any valid frame on the rtctl protocol), ``value``
+    then the silence (s) of any frame from the drive;
     ``value``: the drive's own detail in SI units (NaN if not received); ``protocol``: the
     protocol id in :data:`PROTOCOLS` (0: none).
     """
@@ -81,7 +83,12 @@ def fault_sentence(
             return f"drive fault {detail:g}"
         return proto[1](int(detail) if math.isfinite(detail) else -1, value)
     if c is FaultCode.LINK_LOST:
-        if protocol:  # the backend's own link timeout, detail = silence in s
+        if protocol:  # own link timeout: detail = the samples' silence, value = any frame's
+            if math.isfinite(value) and value < detail - 1e-3:
+                return (
+                    f"link lost: no sample from the drive for {detail * 1e3:.1f} ms, while its "
+                    f"other frames kept coming (the last {value * 1e3:.1f} ms ago)"
+                )
             return f"link lost: no frame from the drive for {detail * 1e3:.1f} ms"
         return f"link lost: no valid sample for {detail:.0f} consecutive ticks"
     if c is FaultCode.NONFINITE_OUTPUT:

@@ -343,8 +343,10 @@ class ODriveHal(CanHal):
             return
         self._faulted = True
         self.link_counters["link_lost"] += 1
-        silent_s = (time.perf_counter_ns() - self._last_heard) * 1e-9
-        self.fault_report = FaultReport(FaultCode.LINK_LOST, silent_s, silent_s, od.PROTOCOL_ID)
+        now = time.perf_counter_ns()
+        silent_s = (now - self._last_heard) * 1e-9  # estimates: what keeps the link alive
+        any_s = (now - max(self._last_heard, self._hb_perf)) * 1e-9
+        self.fault_report = FaultReport(FaultCode.LINK_LOST, silent_s, any_s, od.PROTOCOL_ID)
 
     def _silence_message(self, timeout_s: float) -> str:
         msg = super()._silence_message(timeout_s)

@@ -57,6 +57,7 @@ def test_lockstep_pid_move_completes_and_disables_the_drive():
     assert s["max_abs_error_deg"] < 1.0
     c = ld.drive.counters
     assert c.bad_frames == 0 and c.faults == 0 and c.answered == c.cycles - 1  # last: disable
+    assert c.max_cmd_gap_ns == 1_000_000  # a set-point every SYNC cycle, on the drive's clock
     assert ld.drive.state is S.SWITCH_ON_DISABLED  # quick stop, disable voltage at close
     assert ld.drive.nmt_state is P.NmtState.PRE_OPERATIONAL
     assert ld.drive.local.sdo[P.OD_CONSUMER_HEARTBEAT][1].raw == 0  # consumer off
@@ -174,7 +175,8 @@ def test_lost_tpdos_are_link_lost():
     )
     assert s["stop_reason"] == "fault"
     assert hal.fault_report.code is FaultCode.LINK_LOST
-    assert s["fault_text"].startswith("link lost: no frame from the drive for"), s
+    assert s["fault_text"].startswith("link lost: no sample from the drive for"), s
+    assert "while its other frames kept coming" in s["fault_text"]  # its heartbeats
     assert ld.drive.applied_torque == 0.0  # the host's disable reached the drive
 
 

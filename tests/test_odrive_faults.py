@@ -321,7 +321,8 @@ def test_no_estimates_for_link_timeout_is_a_lost_link_even_with_heartbeats():
         res, _, hal = run_on(c, {**opts, "link_timeout_s": 0.2, "read_timeout_s": 0.0})
     s = res.summary
     assert s["stop_reason"] == "fault" and s["fault"] == "link_lost", s
-    assert s["fault_text"].startswith("link lost: no frame from the drive for")
+    assert s["fault_text"].startswith("link lost: no sample from the drive for"), s
+    assert "while its other frames kept coming" in s["fault_text"]
     assert hal.link_counters["heartbeats"] > 20  # heartbeats kept coming: not enough
     assert ld.drive.counters.estops == 1  # the host latched the stop on the drive
 

@@ -112,6 +112,7 @@ class Cia402Counters:
     heartbeats_sent: int = 0
     faults: int = 0
     comm_losses: int = 0
+    max_cmd_gap_ns: int = 0  # longest drive time between two applied set-points (enabled), ns
 
     @property
     def same_cycle(self) -> float:
@@ -462,6 +463,8 @@ class Cia402Drive:
                 self._command(self._rx_cw)
                 self._target = self._rx_target
                 if self._state is S.OPERATION_ENABLED:
+                    if now_ns - self._last_setpoint_ns > c.max_cmd_gap_ns:
+                        c.max_cmd_gap_ns = now_ns - self._last_setpoint_ns
                     self._last_setpoint_ns = now_ns
             elif enabled:
                 c.held += 1

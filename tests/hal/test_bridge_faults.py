@@ -402,3 +402,22 @@ def test_enable_sends_no_command_so_the_handshake_cannot_trip_the_watchdog():
         assert sent[0].cmd is ControlCmd.ENABLE
     finally:
         hal.close()
+
+
+def test_lost_link_sentence_says_whether_the_drive_still_sent_other_frames():
+    """LINK_LOST from a backend: ``detail`` the samples' silence, ``value`` any frame's. The
+    sentence says 'no sample ... while its other frames kept coming' only when the second is
+    shorter (by more than 1 ms); otherwise 'no frame'."""
+    from hal.faults import FaultReport
+    from hal.protocols.rtctl_drive import PROTOCOL_ID
+
+    quiet = FaultReport(FaultCode.LINK_LOST, 0.1032, 0.1032, PROTOCOL_ID).text
+    assert quiet == "link lost: no frame from the drive for 103.2 ms"
+    talking = FaultReport(FaultCode.LINK_LOST, 0.2, 0.0125, PROTOCOL_ID).text
+    assert talking == (
+        "link lost: no sample from the drive for 200.0 ms, while its other frames kept "
+        "coming (the last 12.5 ms ago)"
+    )
+    edge = FaultReport(FaultCode.LINK_LOST, 0.2, 0.1995, PROTOCOL_ID).text
+    assert edge.startswith("link lost: no frame")  # within 1 ms: the same silence
+    assert FaultReport(FaultCode.LINK_LOST, 25.0).text.startswith("link lost: no valid sample")
