@@ -47,10 +47,10 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
 from enum import IntEnum, IntFlag
+from typing import NamedTuple
 
-from hal.protocols.rtctl_drive import Frame, frame_fields
+from hal.protocols.rtctl_drive import Frame, frame_fields, record
 
 PROTOCOL_ID = 3  # this protocol's number in hal.faults (2 is left to CiA 402)
 PROTOCOL_NAME = "odrive_cansimple"
@@ -183,8 +183,9 @@ _F32_MAX = 3.4028234663852886e38
 
 
 # ----------------------------------------------------------------------------- messages
-@dataclass(frozen=True, slots=True)
-class Heartbeat:
+# NamedTuple records compared by type and value, as hal.protocols.rtctl_drive's.
+@record
+class Heartbeat(NamedTuple):
     """Drive → host status: axis error bits, axis state, last procedure's result."""
 
     node: int
@@ -194,8 +195,8 @@ class Heartbeat:
     trajectory_done: int  # 0 or 1
 
 
-@dataclass(frozen=True, slots=True)
-class EncoderEstimates:
+@record
+class EncoderEstimates(NamedTuple):
     """Drive → host: position (rev) and velocity (rev/s) estimates, float32 values."""
 
     node: int
@@ -203,23 +204,23 @@ class EncoderEstimates:
     vel: float
 
 
-@dataclass(frozen=True, slots=True)
-class Estop:
+@record
+class Estop(NamedTuple):
     """Host → drive: emergency stop (axis error ESTOP_REQUESTED, axis to IDLE)."""
 
     node: int
 
 
-@dataclass(frozen=True, slots=True)
-class SetAxisState:
+@record
+class SetAxisState(NamedTuple):
     """Host → drive: requested axis state."""
 
     node: int
     state: AxisState
 
 
-@dataclass(frozen=True, slots=True)
-class SetControllerMode:
+@record
+class SetControllerMode(NamedTuple):
     """Host → drive: control mode and input mode."""
 
     node: int
@@ -227,24 +228,24 @@ class SetControllerMode:
     input_mode: InputMode
 
 
-@dataclass(frozen=True, slots=True)
-class SetInputTorque:
+@record
+class SetInputTorque(NamedTuple):
     """Host → drive: torque set-point, N·m (float32 value)."""
 
     node: int
     torque: float
 
 
-@dataclass(frozen=True, slots=True)
-class ClearErrors:
+@record
+class ClearErrors(NamedTuple):
     """Host → drive: clear the axis errors (``identify`` 1: blink the LED)."""
 
     node: int
     identify: int
 
 
-@dataclass(frozen=True, slots=True)
-class Reject:
+@record
+class Reject(NamedTuple):
     """parse() refused the frame: ``reason``, the id seen (-1 if none) and a short ``detail``."""
 
     reason: RejectReason
@@ -350,7 +351,7 @@ _LENGTHS = {
 
 
 def parse(frame: Frame) -> Message | Reject:
-    """Decode ``frame`` into a message dataclass, or a :class:`Reject` saying why. Never raises."""
+    """Decode ``frame`` into a message record, or a :class:`Reject` saying why. Never raises."""
     arb, data, why = frame_fields(frame)
     if why:
         return Reject(RejectReason.NOT_A_FRAME, arb, why)

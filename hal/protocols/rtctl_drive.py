@@ -55,7 +55,7 @@ import math
 import struct
 from enum import IntEnum
 from operator import index
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 # ----------------------------------------------------------------------------- ids
 NODE_BITS = 6
@@ -152,6 +152,9 @@ _HEARTBEAT = struct.Struct("<BBHHH")
 # Frames and messages are immutable NamedTuples compared by type and value (a ResolverSample
 # never equals a TorqueCommand holding the same numbers). Built on every frame in both
 # directions: a NamedTuple is made in ~0.35 µs, a frozen dataclass took ~1.2 µs.
+_R = TypeVar("_R", bound=type)
+
+
 def _same_type_eq(a: tuple, b: object) -> bool:
     return type(a) is type(b) and tuple.__eq__(a, b)  # type: ignore[arg-type]
 
@@ -160,7 +163,7 @@ def _same_type_ne(a: tuple, b: object) -> bool:
     return not _same_type_eq(a, b)
 
 
-def record(cls: type) -> type:
+def record(cls: _R) -> _R:
     """Make NamedTuple ``cls`` compare by type and value (hash as the tuple)."""
     cls.__eq__ = _same_type_eq  # type: ignore[assignment]
     cls.__ne__ = _same_type_ne  # type: ignore[assignment]
@@ -427,7 +430,7 @@ def sample_fields(data: bytes) -> tuple[int, int, int]:
 
 
 def parse(frame: Frame) -> Message | Reject:
-    """Decode ``frame`` into a message dataclass, or a :class:`Reject` saying why. Never raises."""
+    """Decode ``frame`` into a message record, or a :class:`Reject` saying why. Never raises."""
     arb, data, why = frame_fields(frame)
     if why:
         return Reject(RejectReason.NOT_A_FRAME, arb, why)
