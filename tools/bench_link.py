@@ -28,8 +28,10 @@ Printed per link:
   hal.udp_multicast, so the group binding and the kernel echo filter are the ones the link
   uses) with no rtctl code per tick: the host blocks in ``poll``, drains with ``recvfrom`` and
   answers with one ``sendto``; the peer, paced like the emulator (sleep, then spin to each
-  deadline), drains and sends one sample-sized datagram. What this machine charges for one
-  datagram each way per tick; the protocols' figures are printed as ratios to it.
+  deadline), drains and sends sample-sized datagrams. As many datagrams each way per tick, and
+  the same rate, as the protocol measured: rtctl 1 + 1 at 2 kHz, ODrive 1 + 1 at 1 kHz, CiA 402
+  2 + 2 at 1 kHz (RPDO + SYNC, TPDO1 + TPDO2). What this machine charges for the datagrams
+  alone; the protocol's figures are printed as ratios to it.
 
 Before 2026-12 this tool measured the round trip with a host-paced spinning host, and its "CPU
 per tick" (190–250 µs) included the ~150 µs spin before each deadline. Timing on a shared VM is
@@ -173,7 +175,11 @@ def _floor_sockets(group: str, port: int) -> tuple:
     return tr, tr._rx, tr._tx, tr._dest
 
 
-def floor_peer(group: str, port: int, seconds: float) -> None:
+#: protocol -> (ticks per second, datagrams the host sends per tick, the drive sends per tick)
+FLOOR_SHAPE = {"rtctl": (2000, 1, 1), "odrive": (1000, 1, 1), "cia402": (1000, 2, 2)}
+
+
+def floor_peer(group: str, port: int, seconds: float, protocol: str = "rtctl") -> None:
     """The floor's emulator side (a subprocess): 2 kHz absolute deadlines, drain + one send per
     tick; prints its thread CPU per tick (drain + send, as the emulator's link figure) as JSON."""
     import select
@@ -183,10 +189,11 @@ def floor_peer(group: str, port: int, seconds: float) -> None:
     tr, rx, tx, dest = _floor_sockets(group, port)
     ready = select.poll()
     ready.register(rx.fileno(), select.POLLIN)
+    rate, _, sends = FLOOR_SHAPE[protocol]
     datagram = encode(0x24, bytes(5))  # a RESOLVER_SAMPLE's size
-    period, spin = 500_000, 150_000
+    period, spin = 1_000_000_000 // rate, 150_000
     perf, tcpu = time.perf_counter_ns, time.thread_time_ns
-    n = int(seconds * 2000)
+    n = int(seconds * rate)
     cpu = got = 0
     t0 = perf()
     for k in range(n):
@@ -203,14 +210,16 @@ def floor_peer(group: str, port: int, seconds: float) -> None:
                 got += 1
             except BlockingIOError:
                 break
-        tx.sendto(datagram, dest)
+        for _ in range(sends):
+            tx.sendto(datagram, dest)
         cpu += tcpu() - c0
     tr.close()
     print(json.dumps({"cpu_link_ns_per_tick": cpu // max(n, 1), "received": got}), flush=True)
 
 
-def floor(seconds: float) -> dict:
-    """The udp floor: this process as the host, ``floor_peer`` as the emulator."""
+def floor(seconds: float, protocol: str = "rtctl") -> dict:
+    """The udp floor shaped like ``protocol`` (FLOOR_SHAPE): this process as the host,
+    ``floor_peer`` as the emulator."""
     import select
 
     from hal.udp_multicast import encode
@@ -218,27 +227,33 @@ def floor(seconds: float) -> dict:
     group, port = random_group()
     tr, rx, tx, dest = _floor_sockets(group, port)
     peer = subprocess.Popen(
-        [sys.executable, os.path.abspath(__file__), "--floor-peer", group, str(port), str(seconds)],
+        [sys.executable, os.path.abspath(__file__), "--protocol", protocol,
+         "--floor-peer", group, str(port), str(seconds)],
         env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )  # fmt: skip
     ready = select.poll()
     ready.register(rx.fileno(), select.POLLIN)
+    rate, sends, expect = FLOOR_SHAPE[protocol]
     datagram = encode(0x23, bytes(4))  # a TORQUE_COMMAND's size
     tcpu = time.thread_time_ns
-    n = int(seconds * 2000)
+    n = int(seconds * rate)
     cpu = np.zeros(n, np.int64)
     k = 0
     try:
         while k < n and peer.poll() is None:
             c0 = tcpu()
-            if not ready.poll(100):
-                continue  # the peer is still starting
-            while ready.poll(0):
-                try:
-                    rx.recvfrom(4096)
-                except BlockingIOError:
-                    break
-            tx.sendto(datagram, dest)
+            got = 0
+            while got < expect and ready.poll(100):  # as the protocol's read: all of the tick's
+                while ready.poll(0):
+                    try:
+                        rx.recvfrom(4096)
+                        got += 1
+                    except BlockingIOError:
+                        break
+            if got < expect:
+                continue  # the peer is still starting (or gone)
+            for _ in range(sends):
+                tx.sendto(datagram, dest)
             cpu[k] = tcpu() - c0
             k += 1
         out, err = peer.communicate(timeout=seconds + 30)
@@ -261,20 +276,22 @@ def main(argv: list[str] | None = None) -> int:
                    help=argparse.SUPPRESS)  # fmt: skip
     args = p.parse_args(argv)
     if args.floor_peer:
-        floor_peer(args.floor_peer[0], int(args.floor_peer[1]), float(args.floor_peer[2]))
+        floor_peer(*args.floor_peer[:1], int(args.floor_peer[1]), float(args.floor_peer[2]),
+                   args.protocol)  # fmt: skip
         return 0
     with open("/proc/loadavg") as fh:
         rate = f"1 kHz, {args.protocol}" if args.protocol in DRIVE_PROTOCOLS else "2 kHz"
         print(f"load average before: {fh.read().strip()}  ({rate}, {args.seconds:g} s per link)")
     base_host = base_emu = math.nan
     if "udp" in args.links and not args.no_floor:
-        f = floor(args.seconds)
+        f = floor(args.seconds, args.protocol)
         base_host = f["cpu"]["median_us"]
         base_emu = f["emulator"].get("cpu_link_ns_per_tick", math.nan) / 1e3
         print(
             f"floor   ticks {f['ticks']:>6}  host CPU/tick median {base_host:6.1f} µs "
             f"p99 {f['cpu']['p99_us']:6.1f}  |  emulator link/tick {base_emu:6.1f} µs  "
-            "(udp, same sockets, no rtctl code per tick)",
+            f"(udp, {FLOOR_SHAPE[args.protocol][1]} + {FLOOR_SHAPE[args.protocol][2]} "
+            "datagrams per tick, same sockets, no rtctl code per tick)",
             flush=True,
         )
     for link in args.links:
