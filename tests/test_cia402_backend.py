@@ -57,7 +57,9 @@ def test_lockstep_pid_move_completes_and_disables_the_drive():
     assert s["max_abs_error_deg"] < 1.0
     c = ld.drive.counters
     assert c.bad_frames == 0 and c.faults == 0 and c.answered == c.cycles - 1  # last: disable
-    assert c.max_cmd_gap_ns == 1_000_000  # a set-point every SYNC cycle, on the drive's clock
+    # a set-point every SYNC cycle on the drive's clock, but the loop's first read sends a SYNC
+    # of its own before any RPDO (it reads before it writes): that one cycle holds, 2 periods
+    assert c.held == 1 and c.max_cmd_gap_ns == 2_000_000
     assert ld.drive.state is S.SWITCH_ON_DISABLED  # quick stop, disable voltage at close
     assert ld.drive.nmt_state is P.NmtState.PRE_OPERATIONAL
     assert ld.drive.local.sdo[P.OD_CONSUMER_HEARTBEAT][1].raw == 0  # consumer off
@@ -175,8 +177,8 @@ def test_lost_tpdos_are_link_lost():
     )
     assert s["stop_reason"] == "fault"
     assert hal.fault_report.code is FaultCode.LINK_LOST
-    assert s["fault_text"].startswith("link lost: no sample from the drive for"), s
-    assert "while its other frames kept coming" in s["fault_text"]  # its heartbeats
+    # lockstep: 4 reads of 50 ms wall are 4 ms of drive time, no drive heartbeat (50 ms) inside
+    assert s["fault_text"].startswith("link lost: no frame from the drive for"), s
     assert ld.drive.applied_torque == 0.0  # the host's disable reached the drive
 
 
@@ -312,3 +314,17 @@ def test_enable_refused_in_fault_until_an_explicit_fault_reset():
             assert ld.drive.error_code == 0
         finally:
             hal.close()
+
+
+def test_lost_tpdos_while_the_drive_heartbeat_comes_say_so():
+    """TPDOs lost but the drive's heartbeat still arriving (every 5 ms of drive time here): the
+    sentence says no *sample* came while other frames did — the drive is alive, its PDOs not."""
+    cfg = _cfg(2.0)
+    s, _ld, hal = _fault_run(
+        cfg,
+        drop_rx=lambda f: f.arbitration_id in (P.COB_TPDO1 + NODE, P.COB_TPDO2 + NODE),
+        hal_kw={"read_timeout_s": 0.05, "link_timeout_s": 0.2, "drive_heartbeat_s": 0.005},
+    )
+    assert s["stop_reason"] == "fault" and hal.fault_report.code is FaultCode.LINK_LOST
+    assert s["fault_text"].startswith("link lost: no sample from the drive for"), s
+    assert "while its other frames kept coming" in s["fault_text"]
