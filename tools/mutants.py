@@ -53,6 +53,7 @@ GROUPS: dict[str, Group] = {
     ),
     "cia402": Group("hal/protocols/cia402.py", ("tests/test_cia402_protocol.py",)),
     "odrive": Group("hal/protocols/odrive.py", ("tests/test_odrive_wire.py",)),
+    "faults": Group("hal/faults.py", ("tests/hal/test_bridge_faults.py",)),
 }
 
 M = Mutant
@@ -424,5 +425,10 @@ MUTANTS: tuple[Mutant, ...] = (
       'float32 big-endian'),
     M('odrive-parse-cmd-mask', 'odrive', 'cmd = arb & 0x1F', 'cmd = arb & 0x0F',
       'cmd id loses its top bit'),
+    # ------------------------------------------------------------ fault sentences
+    M('faults-link-other-frames', 'faults', 'if math.isfinite(value) and value < detail - 1e-3:',
+      'if math.isfinite(value) and value <= detail:', "'other frames kept coming' for one silence"),
+    M('faults-link-ms', 'faults', 'no frame from the drive for {detail * 1e3:.1f} ms',
+      'no frame from the drive for {detail:.1f} ms', 'the silence printed in s as ms'),
 )
 # fmt: on
