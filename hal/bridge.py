@@ -121,6 +121,7 @@ class BridgeHal(FrameIO, Hal):
     """Shared logic of the drive-link backends. Subclasses define the link options/transport."""
 
     has_truth: ClassVar[bool] = False
+    protocol_id: ClassVar[int] = PROTOCOL_ID
     can_reset: ClassVar[bool] = False
     paces_loop: ClassVar[bool] = True  # per instance: True for pace "drive"
     #: the subclass's own options and their defaults
@@ -368,7 +369,7 @@ class BridgeHal(FrameIO, Hal):
             return Status.FAULT
         if not self._fresh:
             if time.perf_counter_ns() - self._last_heard > self._link_timeout_ns:
-                self._lost_link(tick)
+                self._lost_link()
                 return Status.FAULT
             return Status.NO_DATA
         self._fresh = False
@@ -540,22 +541,6 @@ class BridgeHal(FrameIO, Hal):
         if fault is DriveFault.NONE:
             value = 0.0
         self.fault_report = FaultReport(FaultCode.DRIVE_FAULT, float(fault), value, PROTOCOL_ID)
-
-    def _lost_link(self, tick: int) -> None:
-        if self._faulted:
-            return
-        self._faulted = True
-        self.link_counters["link_lost"] += 1
-        silent_s = (time.perf_counter_ns() - self._last_heard) * 1e-9
-        self.fault_report = FaultReport(FaultCode.LINK_LOST, silent_s, silent_s, PROTOCOL_ID)
-
-    def _event(self, code: Ev, a0: float = 0, a1: float = 0, a2: float = 0, a3: float = 0) -> None:
-        log = self.event_log
-        if log is not None:
-            try:
-                log(self._tick, code, a0, a1, a2, a3)
-            except Exception:  # noqa: BLE001 - reporting must not break the tick
-                pass
 
     def _report_stats(self, tick: int) -> None:
         self._last_stats_tick = tick

@@ -105,6 +105,7 @@ class Cia402Hal(FrameIO, Hal):
 
     name: ClassVar[str] = "cia402"
     link: ClassVar[str] = "can"
+    protocol_id: ClassVar[int] = P.PROTOCOL_ID
     paces_loop: ClassVar[bool] = False
 
     def __init__(
@@ -479,23 +480,8 @@ class Cia402Hal(FrameIO, Hal):
             FaultCode.DRIVE_FAULT, float(code), self._theta, P.PROTOCOL_ID
         )
 
-    def _lost_link(self) -> None:
-        if self._faulted:
-            return
-        self._faulted = True
-        self.link_counters["link_lost"] += 1
-        now = time.perf_counter_ns()
-        silent = (now - self._last_heard) * 1e-9  # TPDOs: what keeps the link alive
-        any_s = (now - max(self._last_heard, self._last_any)) * 1e-9
-        self.fault_report = FaultReport(FaultCode.LINK_LOST, silent, any_s, P.PROTOCOL_ID)
-
-    def _event(self, code: Ev, a0: float = 0, a1: float = 0, a2: float = 0, a3: float = 0) -> None:
-        log = self.event_log
-        if log is not None:
-            try:
-                log(self._tick, code, a0, a1, a2, a3)
-            except Exception:  # noqa: BLE001 - reporting must not break the tick
-                pass
+    def _last_frame_ns(self) -> int:
+        return max(self._last_heard, self._last_any)  # TPDOs keep the link alive
 
     def _report_stats(self, tick: int) -> None:
         self._last_stats_tick = tick

@@ -96,6 +96,7 @@ class ODriveHal(CanHal):
 
     name: ClassVar[str] = "odrive"
     link: ClassVar[str] = "can"
+    protocol_id: ClassVar[int] = od.PROTOCOL_ID
     LINK_DEFAULTS: ClassVar[dict[str, Any]] = {**CanHal.LINK_DEFAULTS, **ODRIVE_DEFAULTS}
 
     def __init__(self, options: dict[str, Any], rig: Any, period_s: float, **kw: Any) -> None:
@@ -338,15 +339,8 @@ class ODriveHal(CanHal):
             FaultCode.DRIVE_FAULT, float(m.axis_error), float(m.axis_state), od.PROTOCOL_ID
         )
 
-    def _lost_link(self, tick: int) -> None:
-        if self._faulted:
-            return
-        self._faulted = True
-        self.link_counters["link_lost"] += 1
-        now = time.perf_counter_ns()
-        silent_s = (now - self._last_heard) * 1e-9  # estimates: what keeps the link alive
-        any_s = (now - max(self._last_heard, self._hb_perf)) * 1e-9
-        self.fault_report = FaultReport(FaultCode.LINK_LOST, silent_s, any_s, od.PROTOCOL_ID)
+    def _last_frame_ns(self) -> int:
+        return max(self._last_heard, self._hb_perf)  # estimates keep the link alive, not heartbeats
 
     def _silence_message(self, timeout_s: float) -> str:
         msg = super()._silence_message(timeout_s)
