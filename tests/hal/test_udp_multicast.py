@@ -234,8 +234,20 @@ def test_a_dropped_datagram_does_not_end_the_wait():
         t.join()
         assert rx.rx_errors == 1
         tx.sendto(b"\x92\xc1garbage", (group, port))
+        time.sleep(0.05)  # queued before the call
+        real, waits = rx._poll_rx, []
+
+        class Spy:  # records each poll's wait (ms)
+            def poll(self, ms):
+                waits.append(ms)
+                return real.poll(ms)
+
+        rx._poll_rx = Spy()
         assert rx.recv(0.2) == []
         assert rx.rx_errors == 2
+        # after the drop the wait is what is left of the timeout, never the whole timeout again
+        assert waits[0] == pytest.approx(200.0) and all(w < waits[0] for w in waits[1:])
+        assert len(waits) >= 2
     finally:
         tx.close()
         rx.close()
